@@ -1,11 +1,15 @@
 //! `exo-run`: plays a gait artifact in closed loop at 1 kHz; Optimal Planning
 //! tools (`feasible-set`, `op-demo`, `bench op`).
 
+use std::fmt::Write as _;
+use std::path::Path;
 use std::process::ExitCode;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand, ValueEnum};
-use exo_run::optimal_planning::PlannerSettings;
+use exo_run::optimal_planning::artifact_step::load_artifact_step;
 use exo_run::optimal_planning::op_demo::{self, ReportModel, SyntheticStep, VelocityProfile};
+use exo_run::optimal_planning::{NominalStep, PlanSource, PlannerSettings};
 
 #[derive(Parser)]
 #[command(
@@ -49,7 +53,8 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "out/op-demo")]
         out: std::path::PathBuf,
-        /// Flat-foot trajectory artifact for the nominal step (not available yet).
+        /// Flat-foot trajectory artifact: the nominal step is taken from its cyclic
+        /// single-support domain (default: the synthetic LIP step).
         #[arg(long)]
         artifact: Option<std::path::PathBuf>,
         /// Which velocity profile(s) to run.
@@ -69,19 +74,32 @@ enum Command {
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Per-tick time of the Optimal Planning query (Algorithm 1).
+    ///
+    /// Each profile's step (Figures 4.6 and 4.2) is run R times; per tick
+    /// index the fastest repetition is kept (the work of that tick without
+    /// OS preemption), and mean/p50/p99/max are over the tick indices. The
+    /// raw figures (every tick as it ran) are printed too, and the same for
+    /// steps of random targets (stress).
     Op {
-        /// Print one JSON object with p50_us, p99_us, max_us, mean_us.
+        /// Print one JSON object with p50_us, p99_us, max_us, mean_us (per
+        /// tick index, fastest of R) and the raw figures.
         #[arg(long)]
         json: bool,
-        /// Number of timed steps.
-        #[arg(long, default_value_t = 40)]
-        steps: usize,
+        /// Repetitions R of each step.
+        #[arg(long, default_value_t = 20)]
+        repeats: usize,
+        /// Steps of random piecewise-constant targets (stress), reported apart; 0 = none.
+        #[arg(long, default_value_t = 10)]
+        stress: usize,
         /// Interior input nodes P.
         #[arg(long, default_value_t = 4)]
         nodes: usize,
-        /// Timed runs of each tick from the same state; the fastest is kept.
-        #[arg(long, default_value_t = 3)]
-        repeats: usize,
+        /// Flat-foot trajectory artifact for the nominal step (default: the synthetic LIP step).
+        #[arg(long)]
+        artifact: Option<std::path::PathBuf>,
+        /// Also write one CSV row per tick index (timing and work) to this file.
+        #[arg(long)]
+        ticks_csv: Option<std::path::PathBuf>,
     },
 }
 
@@ -133,20 +151,62 @@ fn feasible_set(
     Ok(())
 }
 
-fn demo(
-    out: &std::path::Path,
-    artifact: Option<&std::path::Path>,
-    profile: ProfileArg,
-    nodes: usize,
-) -> anyhow::Result<()> {
-    if let Some(path) = artifact {
-        anyhow::bail!(
-            "artifact input not available yet: the flat-foot trajectory artifact format does not exist \
-             (a later issue), so {} cannot be read; run without --artifact to use the synthetic LIP step",
-            path.display()
+/// The nominal step: from the artifact's cyclic single-support domain when
+/// one is given (printing what was taken), else the synthetic LIP step.
+fn nominal_step(artifact: Option<&Path>, settings: &PlannerSettings, quiet: bool) -> anyhow::Result<NominalStep> {
+    let Some(path) = artifact else {
+        if !quiet {
+            println!("nominal step: the synthetic LIP step (docs/optimal-planning.md)");
+        }
+        return Ok(SyntheticStep::default().nominal_step());
+    };
+    let a = load_artifact_step(path, settings)?;
+    if !quiet {
+        let s = &a.step;
+        println!(
+            "nominal step: {} domain {} `{}` ({} knots), support foot {} at ({:.4}, {:.4}) m",
+            path.display(),
+            a.domain_index,
+            a.domain_name,
+            a.knots,
+            a.stance_frame,
+            a.foot_origin[0],
+            a.foot_origin[1]
+        );
+        println!(
+            "  mean CoM height {:.4} m, omega {:.4} rad/s, T_nom {} s; CoM (x, vx, y, vy) from ({:.4}, {:.4}, {:.4}, {:.4}) to ({:.4}, {:.4}, {:.4}, {:.4})",
+            a.com_height,
+            s.omega,
+            s.duration,
+            s.initial.x.pos,
+            s.initial.x.vel,
+            s.initial.y.pos,
+            s.initial.y.vel,
+            s.terminal.x.pos,
+            s.terminal.x.vel,
+            s.terminal.y.pos,
+            s.terminal.y.vel
+        );
+        println!(
+            "  support polygon x in [{:.4}, {:.4}] m, y in [{:.4}, {:.4}] m (footprint shrunk by {:?} m{})",
+            s.polygon.x.lo,
+            s.polygon.x.hi,
+            s.polygon.y.lo,
+            s.polygon.y.hi,
+            a.cop_margin,
+            if a.margin_from_problem {
+                ", the embedded problem's contact.cop_margin"
+            } else {
+                "; the embedded problem has no contact.cop_margin"
+            }
         );
     }
-    let synthetic = SyntheticStep::default();
+    Ok(a.step)
+}
+
+fn demo(out: &Path, artifact: Option<&Path>, profile: ProfileArg, nodes: usize) -> anyhow::Result<()> {
+    let settings = planner_settings(nodes);
+    let step = nominal_step(artifact, &settings, false)?;
     let runs = [
         (ProfileArg::Oscillating, VelocityProfile::figure_4_6(), "figure_4_6", "Fig. 4.6 (±50 % oscillation)"),
         (ProfileArg::Slowdown, VelocityProfile::figure_4_2(), "figure_4_2", "Fig. 4.2 (60 % slow-down)"),
@@ -155,7 +215,7 @@ fn demo(
         if profile != ProfileArg::Both && profile != which {
             continue;
         }
-        let run = op_demo::run_closed_loop(&synthetic, velocity, planner_settings(nodes), 10)?;
+        let run = op_demo::run_closed_loop_step(step, velocity, settings, 10)?;
         op_demo::write_run(&run, out, name, title)?;
         println!(
             "{name}: {} ticks, step duration {:.3} s, max terminal residual {:.2e}, max CoP violation {:.2e} m; \
@@ -170,45 +230,166 @@ fn demo(
     Ok(())
 }
 
-fn bench_op(json: bool, steps: usize, nodes: usize, repeats: usize) -> anyhow::Result<()> {
-    if steps == 0 || repeats == 0 {
-        anyhow::bail!("--steps and --repeats must be at least 1");
+fn source_name(s: PlanSource) -> &'static str {
+    match s {
+        PlanSource::Target => "target",
+        PlanSource::Bisection => "bisection",
+        PlanSource::PreviousPlan => "previous",
+        PlanSource::Committed => "committed",
     }
-    let r = op_demo::bench_op(&SyntheticStep::default(), planner_settings(nodes), steps, repeats)?;
-    let s = r.per_tick;
+}
+
+fn ticks_csv(r: &op_demo::BenchReport) -> String {
+    let mut s = String::from("scenario,index,time,min_us,source,feasibility_checks,qp_solves,qp_iterations\n");
+    for t in &r.ticks {
+        let _ = writeln!(
+            s,
+            "{},{},{:.4},{:.4},{},{},{},{}",
+            r.scenarios[t.scenario].name(),
+            t.index,
+            t.time,
+            t.min_us,
+            source_name(t.source),
+            t.feasibility_checks,
+            t.qp_solves,
+            t.qp_iterations
+        );
+    }
+    s
+}
+
+fn stats_json(s: &op_demo::BenchStats) -> serde_json::Value {
+    serde_json::json!({
+        "p50_us": s.p50_us, "p99_us": s.p99_us, "max_us": s.max_us, "mean_us": s.mean_us, "ticks": s.ticks,
+    })
+}
+
+fn tick_json(r: &op_demo::BenchReport, t: &op_demo::BenchTick) -> serde_json::Value {
+    serde_json::json!({
+        "scenario": r.scenarios[t.scenario].name(),
+        "index": t.index,
+        "time_s": t.time,
+        "min_us": t.min_us,
+        "source": source_name(t.source),
+        "feasibility_checks": t.feasibility_checks,
+        "qp_solves": t.qp_solves,
+        "qp_iterations": t.qp_iterations,
+    })
+}
+
+fn section_json(r: &op_demo::BenchReport, s: &op_demo::BenchSection) -> serde_json::Value {
+    serde_json::json!({
+        "per_tick": stats_json(&s.per_tick),
+        "raw": stats_json(&s.raw),
+        "slowest_tick": tick_json(r, &s.slowest),
+        "most_work_tick": tick_json(r, &s.most_work),
+        "max_work": { "feasibility_checks": s.max_work.0, "qp_solves": s.max_work.1, "qp_iterations": s.max_work.2 },
+    })
+}
+
+fn tick_line(r: &op_demo::BenchReport, t: &op_demo::BenchTick) -> String {
+    format!(
+        "{} tick {} (t = {:.3} s, {}): {:.3} us; {} feasibility tests, {} QPs, {} QP iterations",
+        r.scenarios[t.scenario].name(),
+        t.index,
+        t.time,
+        source_name(t.source),
+        t.min_us,
+        t.feasibility_checks,
+        t.qp_solves,
+        t.qp_iterations
+    )
+}
+
+fn print_section(r: &op_demo::BenchReport, s: &op_demo::BenchSection) {
+    let (p, w) = (s.per_tick, s.raw);
+    println!("  per tick index, fastest of the {} runs (the tick's work without OS preemption):", r.repetitions);
+    println!(
+        "    mean {:8.3} us   p50 {:8.3} us   p99 {:8.3} us   max {:8.3} us",
+        p.mean_us, p.p50_us, p.p99_us, p.max_us
+    );
+    println!("  raw, every timed tick as it ran (includes OS preemption):");
+    println!(
+        "    mean {:8.3} us   p50 {:8.3} us   p99 {:8.3} us   max {:8.3} us",
+        w.mean_us, w.p50_us, w.p99_us, w.max_us
+    );
+    println!("  slowest tick: {}", tick_line(r, &s.slowest));
+    println!("  most work:    {}", tick_line(r, &s.most_work));
+}
+
+fn bench_op(
+    json: bool,
+    repeats: usize,
+    stress: usize,
+    nodes: usize,
+    artifact: Option<&Path>,
+    csv: Option<&Path>,
+) -> anyhow::Result<()> {
+    if repeats == 0 {
+        anyhow::bail!("--repeats must be at least 1");
+    }
+    let settings = planner_settings(nodes);
+    let step = nominal_step(artifact, &settings, true)?;
+    let r = op_demo::bench_op(&step, settings, repeats, stress)?;
+    if let Some(path) = csv {
+        std::fs::write(path, ticks_csv(&r)).with_context(|| format!("writing {}", path.display()))?;
+    }
+    let (s, b) = (r.thesis.per_tick, r.bound);
+    let step_name = artifact.map_or("the synthetic LIP step".to_string(), |p| p.display().to_string());
     if json {
         println!(
             "{}",
             serde_json::json!({
+                "statistic": "Fig. 4.6 and Fig. 4.2 steps each run `repeats` times; per tick index the fastest run; \
+                              mean/p50/p99/max over the tick indices",
                 "p50_us": s.p50_us,
                 "p99_us": s.p99_us,
                 "max_us": s.max_us,
                 "mean_us": s.mean_us,
                 "ticks": s.ticks,
-                "repeats": r.repeats,
+                "repeats": r.repetitions,
                 "interior_nodes": nodes,
-                "raw": {
-                    "p50_us": r.raw.p50_us,
-                    "p99_us": r.raw.p99_us,
-                    "max_us": r.raw.max_us,
-                    "mean_us": r.raw.mean_us,
+                "step": step_name,
+                "raw": stats_json(&r.thesis.raw),
+                "thesis": section_json(&r, &r.thesis),
+                "stress": r.stress.as_ref().map(|x| section_json(&r, x)),
+                "stress_steps": stress,
+                "work_bound": {
+                    "feasibility_checks": b.feasibility_checks,
+                    "qp_solves": b.qp_solves,
+                    "qp_iterations": b.qp_iterations,
                 },
             })
         );
     } else {
+        println!("bench op: Optimal Planning tick (Algorithm 1), P = {nodes}, nominal step: {step_name}");
         println!(
-            "bench op: Optimal Planning tick (Algorithm 1), P = {nodes}, {} ticks over {steps} synthetic steps",
-            s.ticks
+            "Fig. 4.6 and Fig. 4.2 steps, each run {} times ({} tick indices, {} timed ticks):",
+            r.repetitions, s.ticks, r.thesis.raw.ticks
         );
-        println!("  per tick, fastest of {} runs from the same state (worst-case work):", r.repeats);
+        print_section(&r, &r.thesis);
+        if let Some(x) = &r.stress {
+            println!(
+                "stress: {stress} steps of random piecewise-constant targets (0.05 to 3 x nominal), each run {} times \
+                 ({} tick indices):",
+                r.repetitions, x.per_tick.ticks
+            );
+            print_section(&r, x);
+        }
+        let w = [Some(&r.thesis), r.stress.as_ref()]
+            .into_iter()
+            .flatten()
+            .fold((0, 0, 0), |m, x| (m.0.max(x.max_work.0), m.1.max(x.max_work.1), m.2.max(x.max_work.2)));
         println!(
-            "    mean {:8.3} us   p50 {:8.3} us   p99 {:8.3} us   max {:8.3} us",
-            s.mean_us, s.p50_us, s.p99_us, s.max_us
-        );
-        println!("  raw, each tick timed once as it ran (includes OS preemption):");
-        println!(
-            "    mean {:8.3} us   p50 {:8.3} us   p99 {:8.3} us   max {:8.3} us",
-            r.raw.mean_us, r.raw.p50_us, r.raw.p99_us, r.raw.max_us
+            "work per tick: most seen {} feasibility tests, {} QPs, {} QP iterations; a-priori bound {}, {}, {} \
+             (N + 2 tests, 3 QPs, 3 x 2 axes x {} iterations)",
+            w.0,
+            w.1,
+            w.2,
+            b.feasibility_checks,
+            b.qp_solves,
+            b.qp_iterations,
+            settings.qp_iteration_cap()
         );
     }
     Ok(())
@@ -222,8 +403,8 @@ fn main() -> ExitCode {
             report(feasible_set(&out, samples, grid, nodes, continuous))
         }
         Command::OpDemo { out, artifact, profile, nodes } => report(demo(&out, artifact.as_deref(), profile, nodes)),
-        Command::Bench { what: BenchCommand::Op { json, steps, nodes, repeats } } => {
-            report(bench_op(json, steps, nodes, repeats))
+        Command::Bench { what: BenchCommand::Op { json, repeats, stress, nodes, artifact, ticks_csv } } => {
+            report(bench_op(json, repeats, stress, nodes, artifact.as_deref(), ticks_csv.as_deref()))
         }
     }
 }

@@ -14,10 +14,10 @@ use exo_run::optimal_planning::feasible_set::{
     FeasibilityEvaluator, FeasibilityModel, FeasibleTimesForm, axis_feasible_continuous, classify_theorem1,
     feasible_sets_at, scan_intervals, time_grid,
 };
-use exo_run::optimal_planning::op_demo::{SyntheticStep, VelocityProfile, run_closed_loop};
+use exo_run::optimal_planning::op_demo::{SyntheticStep, VelocityProfile, bench_op, run_closed_loop};
 use exo_run::optimal_planning::{
     BoundaryConditions, Discretization, FeasibilityOracle, FixedTimeOutcome, FixedTimeSolver, FreeFinalTimePlanner,
-    Interval, NominalStep, Plan, PlanSource, PlannerSettings, PlanningError, SupportPolygon,
+    Interval, NominalStep, Plan, PlanSource, PlannerSettings, PlanningError, SupportPolygon, WorkBound,
 };
 use exo_run::qp::{DenseQp, GoldfarbIdnani, QpDims, QpSettings, QpStatus};
 
@@ -816,4 +816,38 @@ fn demo_runs_reproduce_the_figures_qualitatively() {
         assert!((run.rows[5].eta_opt - run.rows[5].eta_target).abs() < 1e-6);
         assert!(!run.feasible.is_empty());
     }
+}
+
+/// `bench op` (no timing asserted): one record per tick of both thesis steps
+/// and of the stress steps, the work of every tick within the a-priori bound
+/// (N + 2 tests, 3 QPs, 3 · 2 · cap iterations), and the reported slowest
+/// and heaviest ticks are those of the records.
+#[test]
+fn bench_records_every_tick_within_the_work_bound() {
+    let settings = PlannerSettings::default();
+    assert_eq!(settings.qp_iteration_cap(), 40, "4 (2P + 2) at P = 4");
+    let step = synthetic().nominal_step();
+    let r = bench_op(&step, settings, 1, 2).unwrap();
+    let thesis_ticks: usize = [VelocityProfile::figure_4_6(), VelocityProfile::figure_4_2()]
+        .into_iter()
+        .map(|p| run_closed_loop(&synthetic(), p, settings, 0).unwrap().rows.len())
+        .sum();
+    assert_eq!(r.thesis.per_tick.ticks, thesis_ticks);
+    assert_eq!(r.thesis.raw.ticks, thesis_ticks);
+    let stress = r.stress.expect("two stress steps");
+    assert_eq!(r.ticks.len(), thesis_ticks + stress.per_tick.ticks);
+    assert_eq!(r.scenarios.len(), 4);
+    let b = WorkBound::for_settings(&settings);
+    assert_eq!((b.feasibility_checks, b.qp_solves, b.qp_iterations), (12, 3, 240));
+    for t in &r.ticks {
+        assert!(t.feasibility_checks <= b.feasibility_checks && t.qp_solves <= b.qp_solves, "{t:?}");
+        assert!(t.qp_iterations <= b.qp_iterations && t.min_us.is_finite(), "{t:?}");
+    }
+    for s in [&r.thesis, &stress] {
+        assert_eq!(s.slowest.min_us, s.per_tick.max_us);
+        assert_eq!(s.most_work.qp_iterations, s.max_work.2);
+    }
+    // The heaviest ticks of the thesis steps are bisections with a QP.
+    assert_eq!(r.thesis.most_work.source, PlanSource::Bisection);
+    assert!(r.thesis.max_work.0 > 10 && r.thesis.max_work.1 == 1);
 }

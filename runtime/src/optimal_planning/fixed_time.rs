@@ -132,6 +132,8 @@ pub struct FixedTimeSolver {
     /// Equality weights, `[row][column]` with columns `(piece, start/end)`.
     weights: [[f64; 2 * MAX_PIECES]; 2],
     exp_neg_horizon: f64,
+    /// Active-set changes of the axis QPs of the last [`FixedTimeSolver::solve`].
+    last_iterations: usize,
 }
 
 impl FixedTimeSolver {
@@ -193,6 +195,7 @@ impl FixedTimeSolver {
             assembled_for: f64::NAN,
             weights: [[0.0; 2 * MAX_PIECES]; 2],
             exp_neg_horizon: 0.0,
+            last_iterations: 0,
         })
     }
 
@@ -214,6 +217,13 @@ impl FixedTimeSolver {
     /// The QP solver (for its info after a solve).
     pub fn qp(&self) -> &GoldfarbIdnani {
         &self.qp
+    }
+
+    /// Goldfarb–Idnani active-set changes summed over the axis QPs of the
+    /// last [`FixedTimeSolver::solve`] (each axis QP is capped at
+    /// `QpSettings::max_iter`, so a solve does at most `2 · max_iter`).
+    pub fn last_solve_iterations(&self) -> usize {
+        self.last_iterations
     }
 
     /// Builds the equality weights for horizon `T` (memoized on `T`).
@@ -325,13 +335,16 @@ impl FixedTimeSolver {
     /// clamped into the polygon (the QP meets the bounds to its tolerance),
     /// so the plan meets (4.14) exactly.
     pub fn solve(&mut self, bc: &BoundaryConditions, horizon: f64, plan: &mut Plan) -> FixedTimeOutcome {
+        self.last_iterations = 0;
         if !Self::valid(bc, horizon) {
             return FixedTimeOutcome::InvalidInput;
         }
         let pieces = self.disc.pieces;
         let mut values = [[0.0; 2 * MAX_PIECES]; 2];
         for a in 0..2 {
-            match self.solve_axis(bc, horizon, a) {
+            let status = self.solve_axis(bc, horizon, a);
+            self.last_iterations += self.qp.info().iterations;
+            match status {
                 QpStatus::Solved => {}
                 QpStatus::Infeasible => return FixedTimeOutcome::Infeasible { axis: a },
                 status => return FixedTimeOutcome::Failed { axis: a, status },

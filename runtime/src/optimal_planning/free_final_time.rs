@@ -59,8 +59,44 @@ pub struct PlannerSettings {
     pub feasibility_margin: f64,
     /// Feasibility oracle of the bisection.
     pub oracle: FeasibilityOracle,
-    /// QP solver settings.
+    /// QP solver settings. The planner caps `max_iter` further at
+    /// [`PlannerSettings::qp_iteration_cap`] per axis QP, so that the work of
+    /// a tick is bounded (see [`WorkBound`]).
     pub qp: QpSettings,
+}
+
+impl PlannerSettings {
+    /// Active-set changes allowed to one axis QP of Problem 4.1:
+    /// `min(qp.max_iter, 4 (2P + 2))`. An axis QP has `n = 2P + 2` variables,
+    /// 2 equalities and `2n` bounds of which at most `n − 2` are active at
+    /// once; the dual method adds one row per change and drops one only to
+    /// regain dual feasibility. With P = 4 the most seen is 21 (in 1.5 million
+    /// closed-loop ticks with random targets, near the end of the step where
+    /// the feasible set is thin); the cap is 40. A QP that reaches the cap
+    /// fails, and the tick falls back to a safe plan.
+    pub fn qp_iteration_cap(&self) -> usize {
+        self.qp.max_iter.min(4 * (2 * self.interior_nodes + 2))
+    }
+}
+
+/// A-priori bound on the work of one tick of Algorithm 1 (zonotope oracle).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WorkBound {
+    /// `N + 2` closed-form feasibility tests (`Tᵗ`, `N` bisection steps, `T⁰`).
+    pub feasibility_checks: u32,
+    /// 3 QPs (at `Tᵗ`, at the bisection's feasible end, at `T⁰`), each a
+    /// pair of axis QPs.
+    pub qp_solves: u32,
+    /// `3 · 2 ·` [`PlannerSettings::qp_iteration_cap`] active-set changes.
+    pub qp_iterations: u32,
+}
+
+impl WorkBound {
+    /// The bound for `settings`.
+    pub fn for_settings(settings: &PlannerSettings) -> Self {
+        let n = settings.bisection_iterations as u32;
+        Self { feasibility_checks: n + 2, qp_solves: 3, qp_iterations: 3 * 2 * settings.qp_iteration_cap() as u32 }
+    }
 }
 
 impl Default for PlannerSettings {
@@ -119,6 +155,8 @@ pub struct TickOutput {
     pub feasibility_checks: u32,
     /// QPs (pairs of axis QPs) solved this tick.
     pub qp_solves: u32,
+    /// Goldfarb–Idnani active-set changes summed over this tick's QPs.
+    pub qp_iterations: u32,
 }
 
 /// Saturated target velocity, thesis (4.8): `σ̇ᵗ = max(ε, σ̇)` where `σ̇` is
@@ -162,6 +200,14 @@ pub fn optimal_velocity(path_length: f64, sigma: f64, optimal_time: f64) -> f64 
     (path_length - sigma) / optimal_time
 }
 
+/// Work counters of one tick.
+#[derive(Clone, Copy, Debug, Default)]
+struct Work {
+    checks: u32,
+    solves: u32,
+    iterations: u32,
+}
+
 /// Free-final-time planner: Problem 4.2 solved by Algorithm 1.
 #[derive(Clone, Debug)]
 pub struct FreeFinalTimePlanner {
@@ -199,8 +245,8 @@ impl FreeFinalTimePlanner {
             return Err(PlanningError::InvalidInput("bisection_iterations must be <= 64"));
         }
         let disc = Discretization::graded(settings.interior_nodes)?;
-        let mut solver =
-            FixedTimeSolver::new(step.omega, step.polygon, disc, settings.feasibility_margin, settings.qp)?;
+        let qp = QpSettings { max_iter: settings.qp_iteration_cap(), ..settings.qp };
+        let mut solver = FixedTimeSolver::new(step.omega, step.polygon, disc, settings.feasibility_margin, qp)?;
         let mut plan = Plan::empty();
         match solver.solve(&step.boundary(), step.duration, &mut plan) {
             FixedTimeOutcome::Solved => {}
@@ -275,32 +321,35 @@ impl FreeFinalTimePlanner {
         &mut self.solver
     }
 
-    fn feasible(&mut self, bc: &BoundaryConditions, horizon: f64, checks: &mut u32, solves: &mut u32) -> bool {
+    fn feasible(&mut self, bc: &BoundaryConditions, horizon: f64, work: &mut Work) -> bool {
         match self.settings.oracle {
             FeasibilityOracle::Zonotope => {
-                *checks += 1;
+                work.checks += 1;
                 self.solver.is_feasible(bc, horizon)
             }
-            FeasibilityOracle::Qp => {
-                *solves += 1;
-                self.solver.solve(bc, horizon, &mut self.candidate) == FixedTimeOutcome::Solved
-            }
+            FeasibilityOracle::Qp => self.solve_candidate(bc, horizon, work),
         }
     }
 
-    fn solve_candidate(&mut self, bc: &BoundaryConditions, horizon: f64, solves: &mut u32) -> bool {
-        *solves += 1;
-        self.solver.solve(bc, horizon, &mut self.candidate) == FixedTimeOutcome::Solved
+    fn solve_candidate(&mut self, bc: &BoundaryConditions, horizon: f64, work: &mut Work) -> bool {
+        work.solves += 1;
+        let ok = self.solver.solve(bc, horizon, &mut self.candidate) == FixedTimeOutcome::Solved;
+        work.iterations += self.solver.last_solve_iterations() as u32;
+        ok
     }
 
     /// Problem 4.2 from the current state for target time `Tᵗ`: on return
-    /// `self.plan` holds the chosen plan. Bounded work: at most `N + 2`
-    /// feasibility tests and 2 QPs (`N + 3` QPs with [`FeasibilityOracle::Qp`]).
-    fn solve_free_final_time(&mut self, target: f64, checks: &mut u32, solves: &mut u32) -> PlanSource {
+    /// `self.plan` holds the chosen plan. Bounded work ([`WorkBound`]): at
+    /// most `N + 2` feasibility tests and 3 QPs (`N + 5` QPs with
+    /// [`FeasibilityOracle::Qp`]), each axis QP at most
+    /// [`PlannerSettings::qp_iteration_cap`] active-set changes. The third
+    /// QP only runs when a QP fails where the closed-form test said
+    /// feasible.
+    fn solve_free_final_time(&mut self, target: f64, work: &mut Work) -> PlanSource {
         let bc = self.boundary();
         let t0 = self.plan.duration();
         let t_target = target.clamp(self.settings.min_replan_horizon, self.settings.max_horizon);
-        if self.feasible(&bc, t_target, checks, solves) && self.solve_candidate(&bc, t_target, solves) {
+        if self.feasible(&bc, t_target, work) && self.solve_candidate(&bc, t_target, work) {
             self.plan = self.candidate;
             return PlanSource::Target;
         }
@@ -309,18 +358,18 @@ impl FreeFinalTimePlanner {
         let mut improved = false;
         for _ in 0..self.settings.bisection_iterations {
             let mid = 0.5 * (good + bad);
-            if self.feasible(&bc, mid, checks, solves) {
+            if self.feasible(&bc, mid, work) {
                 good = mid;
                 improved = true;
             } else {
                 bad = mid;
             }
         }
-        if improved && self.solve_candidate(&bc, good, solves) {
+        if improved && self.solve_candidate(&bc, good, work) {
             self.plan = self.candidate;
             return PlanSource::Bisection;
         }
-        if self.feasible(&bc, t0, checks, solves) && self.solve_candidate(&bc, t0, solves) {
+        if self.feasible(&bc, t0, work) && self.solve_candidate(&bc, t0, work) {
             self.plan = self.candidate;
             return PlanSource::Bisection;
         }
@@ -352,12 +401,10 @@ impl FreeFinalTimePlanner {
             return Err(PlanningError::StepFinished);
         }
         let dt = self.settings.dt;
-        let (mut checks, mut solves) = (0u32, 0u32);
+        let mut work = Work::default();
         let t0 = self.plan.duration();
         let source = match target {
-            Some(t) if t0 >= self.settings.min_replan_horizon => {
-                self.solve_free_final_time(t, &mut checks, &mut solves)
-            }
+            Some(t) if t0 >= self.settings.min_replan_horizon => self.solve_free_final_time(t, &mut work),
             _ => PlanSource::Committed,
         };
         let t_opt = self.plan.duration();
@@ -380,8 +427,9 @@ impl FreeFinalTimePlanner {
             state: self.state,
             source,
             target_valid: target.is_some(),
-            feasibility_checks: checks,
-            qp_solves: solves,
+            feasibility_checks: work.checks,
+            qp_solves: work.solves,
+            qp_iterations: work.iterations,
         })
     }
 }

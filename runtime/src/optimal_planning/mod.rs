@@ -8,12 +8,15 @@
 //!   final time between the previous duration `T⁰` and the target `Tᵗ`.
 //! * [`feasible_set`] — the set of feasible times `𝕋` (4.10) and velocities
 //!   `𝕍` (4.21), §4.2.1 and Theorem 1.
+//! * [`artifact_step`] — the nominal step from the cyclic single-support
+//!   domain of a flat-foot trajectory artifact.
 //! * [`op_demo`] — the LIP-only closed-loop demonstrations of Figures 4.2
 //!   and 4.6 and the `bench op` driver.
 //!
 //! Frames and units follow the design notes: the local frame lies on the
 //! ground under the support foot, X forward, Y left, SI units.
 
+pub mod artifact_step;
 pub mod feasible_set;
 pub mod fixed_time;
 pub mod free_final_time;
@@ -22,7 +25,9 @@ pub mod op_demo;
 use crate::lip::{Lip, LipState};
 
 pub use fixed_time::{Discretization, FixedTimeOutcome, FixedTimeSolver};
-pub use free_final_time::{FeasibilityOracle, FreeFinalTimePlanner, PlanSource, PlannerSettings, TickOutput};
+pub use free_final_time::{
+    FeasibilityOracle, FreeFinalTimePlanner, PlanSource, PlannerSettings, TickOutput, WorkBound,
+};
 
 /// Largest number of input pieces a plan can hold (so `P ≤ MAX_PIECES − 1`).
 pub const MAX_PIECES: usize = 16;

@@ -6,10 +6,11 @@
 //! planner (Algorithm 1) receives the simulated patient's target velocity
 //! and advances its own state by `dt` along the optimal plan.
 //!
-//! # The synthetic LIP step
+//! # The nominal step
 //!
-//! Until flat-foot artifacts exist, the nominal step is a documented
-//! closed-form LIP step ([`SyntheticStep`]): a single-support step of
+//! Given a flat-foot trajectory artifact, the nominal step is taken from its
+//! cyclic single-support domain ([`super::artifact_step`]). Otherwise it is
+//! a documented closed-form LIP step ([`SyntheticStep`]): a single-support step of
 //! duration `T_nom` in the support-foot frame, symmetric in time (so that it
 //! is cyclic when mirrored), with
 //!
@@ -34,7 +35,7 @@ use exo_plot::{Panel, Series, colors, write_png};
 
 use super::feasible_set::{FeasibilityEvaluator, FeasibilityModel, feasible_sets_at, time_grid};
 use super::fixed_time::Discretization;
-use super::free_final_time::{FreeFinalTimePlanner, PlanSource, PlannerSettings};
+use super::free_final_time::{FreeFinalTimePlanner, PlanSource, PlannerSettings, TickOutput, WorkBound};
 use super::{Interval, NominalStep, PlanningError, SupportPolygon};
 use crate::lip::{AxisState, LipState, natural_frequency};
 
@@ -233,7 +234,17 @@ pub fn run_closed_loop(
     settings: PlannerSettings,
     feasible_every: usize,
 ) -> Result<DemoRun, PlanningError> {
-    let step = synthetic.nominal_step();
+    run_closed_loop_step(synthetic.nominal_step(), profile, settings, feasible_every)
+}
+
+/// [`run_closed_loop`] for any nominal step (e.g. one taken from an
+/// artifact by [`super::artifact_step::load_artifact_step`]).
+pub fn run_closed_loop_step(
+    step: NominalStep,
+    profile: VelocityProfile,
+    settings: PlannerSettings,
+    feasible_every: usize,
+) -> Result<DemoRun, PlanningError> {
     let mut planner = FreeFinalTimePlanner::new(step, settings)?;
     let nominal_velocity = step.path_length / step.duration;
     let mut evaluator = FeasibilityEvaluator::new(
@@ -422,68 +433,235 @@ impl BenchStats {
     }
 }
 
-/// Result of [`bench_op`].
+/// What drives the target velocity of a benchmark step.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct BenchReport {
-    /// Per tick, the fastest of `repeats` runs of the same tick from the
-    /// same planner state: the work of the tick without the preemptions of
-    /// a shared machine. Its max is the worst-case tick.
-    pub per_tick: BenchStats,
-    /// Every tick timed once, as it ran (includes OS noise).
-    pub raw: BenchStats,
-    /// Repeats per tick.
-    pub repeats: usize,
+pub enum BenchScenario {
+    /// A thesis profile (Figure 4.6 or 4.2).
+    Profile(VelocityProfile),
+    /// Stress: piecewise-constant random targets, a new normalized target
+    /// velocity uniform in `[0.05, 3]` every `h` ticks, `h ∈ 1..=50` drawn
+    /// from the seed (deterministic: every repetition sees the same targets).
+    RandomTargets {
+        /// Seed.
+        seed: u64,
+    },
 }
 
-/// Times `planner.tick` over `steps` synthetic steps (alternating the
-/// Figure 4.6 and Figure 4.2 profiles), after one warm-up step. Each tick
-/// is timed `repeats` times from clones of the same planner state (cloned
-/// outside the timed region) and the fastest is kept; the tick that
-/// advances the loop is timed too, for the raw figures.
-pub fn bench_op(
-    synthetic: &SyntheticStep,
-    settings: PlannerSettings,
-    steps: usize,
-    repeats: usize,
-) -> Result<BenchReport, PlanningError> {
-    let step = synthetic.nominal_step();
-    let nominal_velocity = step.path_length / step.duration;
-    let profiles = [VelocityProfile::figure_4_6(), VelocityProfile::figure_4_2()];
-    let ticks_per_step = (3.0 * step.duration / settings.dt) as usize + 16;
-    let mut best: Vec<f64> = Vec::with_capacity(steps * ticks_per_step);
-    let mut raw: Vec<f64> = Vec::with_capacity(steps * ticks_per_step);
-    for k in 0..=steps {
-        let profile = profiles[k % 2];
-        let mut planner = FreeFinalTimePlanner::new(step, settings)?;
-        while !planner.is_finished() {
-            let v = profile.eta_dot(planner.elapsed()) * nominal_velocity;
-            let mut fastest = f64::INFINITY;
-            for _ in 0..repeats {
-                let mut scratch = planner.clone();
-                let t0 = Instant::now();
-                let out = scratch.tick(v);
-                let el = t0.elapsed();
-                std::hint::black_box(&out);
-                fastest = fastest.min(el.as_secs_f64() * 1e6);
-            }
-            let t0 = Instant::now();
-            let out = planner.tick(v);
-            let el = t0.elapsed();
-            std::hint::black_box(&out);
-            out?;
-            if k > 0 && raw.len() < raw.capacity() {
-                let el = el.as_secs_f64() * 1e6;
-                raw.push(el);
-                best.push(fastest.min(el));
+/// SplitMix64 (a fixed, portable hash for the stress targets).
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl BenchScenario {
+    /// Normalized target velocity `η̇ᵗ` at tick `k`, time `t`.
+    pub fn eta_dot(&self, k: usize, t: f64) -> f64 {
+        match *self {
+            Self::Profile(p) => p.eta_dot(t),
+            Self::RandomTargets { seed } => {
+                let hold = 1 + splitmix64(seed) % 50;
+                let u = (splitmix64(seed ^ splitmix64(k as u64 / hold)) >> 11) as f64 / (1u64 << 53) as f64;
+                0.05 + 2.95 * u
             }
         }
     }
-    let none = PlanningError::InvalidInput("no tick was timed");
-    Ok(BenchReport {
-        per_tick: BenchStats::from_samples(&mut best).ok_or(none.clone())?,
-        raw: BenchStats::from_samples(&mut raw).ok_or(none)?,
-        repeats,
-    })
+
+    /// Short name (CSV, JSON).
+    pub fn name(&self) -> String {
+        match *self {
+            Self::Profile(VelocityProfile::Oscillating { .. }) => "figure_4_6".into(),
+            Self::Profile(VelocityProfile::SlowDown { .. }) => "figure_4_2".into(),
+            Self::RandomTargets { seed } => format!("random_{seed}"),
+        }
+    }
+}
+
+/// One tick index of a benchmark step: its timing and its work.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BenchTick {
+    /// Index in [`BenchReport::scenarios`].
+    pub scenario: usize,
+    /// Tick index within the step (0 = first tick after set-up).
+    pub index: usize,
+    /// Time since the start of the step at the tick (s).
+    pub time: f64,
+    /// Fastest of the repetitions of this tick (µs).
+    pub min_us: f64,
+    /// Plan source of the tick.
+    pub source: PlanSource,
+    /// Closed-form feasibility tests run.
+    pub feasibility_checks: u32,
+    /// QPs (pairs of axis QPs) solved.
+    pub qp_solves: u32,
+    /// Goldfarb–Idnani active-set changes summed over the tick's QPs.
+    pub qp_iterations: u32,
+}
+
+/// Statistics of a set of benchmark steps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BenchSection {
+    /// Per tick index, the fastest of the repetitions of the whole step (the
+    /// same tick from the same state, so the same work each time; the
+    /// minimum drops the preemptions and interrupts of a shared machine,
+    /// which do not hit the same tick of every repetition). Statistics over
+    /// the tick indices; their max is the slowest tick of the algorithm.
+    pub per_tick: BenchStats,
+    /// Every tick of every repetition, timed once as it ran (includes OS noise).
+    pub raw: BenchStats,
+    /// The tick index whose fastest time is the largest (`per_tick.max_us`).
+    pub slowest: BenchTick,
+    /// The tick index with the most work (QP iterations, then QP solves,
+    /// then feasibility tests).
+    pub most_work: BenchTick,
+    /// Largest feasibility tests, QP solves and QP iterations of a tick.
+    pub max_work: (u32, u32, u32),
+}
+
+impl BenchSection {
+    fn from_ticks(ticks: &[BenchTick], raw: &mut [f64]) -> Option<Self> {
+        let slowest = *ticks.iter().max_by(|a, b| a.min_us.total_cmp(&b.min_us))?;
+        let most_work = *ticks.iter().max_by_key(|t| (t.qp_iterations, t.qp_solves, t.feasibility_checks))?;
+        let max_work = ticks
+            .iter()
+            .fold((0, 0, 0), |m, t| (m.0.max(t.feasibility_checks), m.1.max(t.qp_solves), m.2.max(t.qp_iterations)));
+        let mut per: Vec<f64> = ticks.iter().map(|t| t.min_us).collect();
+        Some(Self {
+            per_tick: BenchStats::from_samples(&mut per)?,
+            raw: BenchStats::from_samples(raw)?,
+            slowest,
+            most_work,
+            max_work,
+        })
+    }
+}
+
+/// Result of [`bench_op`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchReport {
+    /// The Figure 4.6 and Figure 4.2 steps.
+    pub thesis: BenchSection,
+    /// The random-target steps, if any were run.
+    pub stress: Option<BenchSection>,
+    /// Repetitions of each step.
+    pub repetitions: usize,
+    /// The a-priori bound on the work of one tick.
+    pub bound: WorkBound,
+    /// The scenarios, thesis profiles first.
+    pub scenarios: Vec<BenchScenario>,
+    /// Per tick index of every scenario.
+    pub ticks: Vec<BenchTick>,
+}
+
+/// The timed call of [`bench_op`]: one [`FreeFinalTimePlanner::tick`], never
+/// inlined, so that the timed region is exactly this call (and profilers
+/// such as `valgrind --tool=callgrind --dump-after=…::bench_tick` can count
+/// the instructions of each tick).
+#[inline(never)]
+pub fn bench_tick(planner: &mut FreeFinalTimePlanner, raw_velocity: f64) -> Result<TickOutput, PlanningError> {
+    std::hint::black_box(planner.tick(std::hint::black_box(raw_velocity)))
+}
+
+/// Runs the step of `scenario` once from a fresh planner (set up outside
+/// the timed region), timing every tick through [`bench_tick`]. The first
+/// run (`ticks` empty) records one [`BenchTick`] per tick index; later runs
+/// check that they do the same work tick by tick and keep the fastest time.
+/// Every timing is appended to `raw` when `timed`.
+fn bench_run(
+    step: &NominalStep,
+    settings: PlannerSettings,
+    index: usize,
+    scenario: BenchScenario,
+    ticks: &mut Vec<BenchTick>,
+    times: &mut Vec<f64>,
+) -> Result<(), PlanningError> {
+    let nominal_velocity = step.path_length / step.duration;
+    let not_deterministic = PlanningError::InvalidInput("the benchmark step is not deterministic");
+    let record = ticks.is_empty();
+    let mut planner = FreeFinalTimePlanner::new(*step, settings)?;
+    times.clear();
+    let mut k = 0usize;
+    while !planner.is_finished() {
+        let time = planner.elapsed();
+        let v = scenario.eta_dot(k, time) * nominal_velocity;
+        let t0 = Instant::now();
+        let out = bench_tick(&mut planner, v);
+        let el = t0.elapsed().as_secs_f64() * 1e6;
+        let out = out?;
+        times.push(el);
+        if record {
+            ticks.push(BenchTick {
+                scenario: index,
+                index: k,
+                time,
+                min_us: f64::INFINITY,
+                source: out.source,
+                feasibility_checks: out.feasibility_checks,
+                qp_solves: out.qp_solves,
+                qp_iterations: out.qp_iterations,
+            });
+        } else {
+            let t = ticks.get_mut(k).ok_or(not_deterministic.clone())?;
+            if (t.source, t.qp_iterations, t.feasibility_checks)
+                != (out.source, out.qp_iterations, out.feasibility_checks)
+            {
+                return Err(not_deterministic);
+            }
+            t.min_us = t.min_us.min(el);
+        }
+        k += 1;
+    }
+    if k != ticks.len() {
+        return Err(not_deterministic);
+    }
+    Ok(())
+}
+
+/// Times `planner.tick` over the nominal step `step`: the Figure 4.6 and
+/// Figure 4.2 steps ([`BenchReport::thesis`]) and `stress_steps` steps of
+/// random targets ([`BenchReport::stress`]). Each step is run once untimed
+/// (warm-up), then `repetitions` times from a fresh planner, every tick
+/// timed once (through [`bench_tick`]); the repetitions go round all the
+/// steps, so those of one step are spread over the whole benchmark. The planner is deterministic, so
+/// tick `k` of every repetition starts from the same state and does the
+/// same work (checked: the work counters must agree); per tick index the
+/// fastest repetition is kept, and all timings go to the raw statistics.
+pub fn bench_op(
+    step: &NominalStep,
+    settings: PlannerSettings,
+    repetitions: usize,
+    stress_steps: usize,
+) -> Result<BenchReport, PlanningError> {
+    if repetitions == 0 {
+        return Err(PlanningError::InvalidInput("at least one repetition is needed"));
+    }
+    let mut scenarios = vec![
+        BenchScenario::Profile(VelocityProfile::figure_4_6()),
+        BenchScenario::Profile(VelocityProfile::figure_4_2()),
+    ];
+    scenarios.extend((0..stress_steps as u64).map(|seed| BenchScenario::RandomTargets { seed }));
+    // Warm-up: one untimed run of each step records its work. Then the
+    // repetitions go round all the steps, so that the runs of one step are
+    // spread over the whole benchmark rather than back to back (a burst of
+    // load on the machine then slows only some of them).
+    let mut per_scenario: Vec<Vec<BenchTick>> = vec![Vec::new(); scenarios.len()];
+    let (mut raw, mut raw_stress, mut times) = (Vec::new(), Vec::new(), Vec::new());
+    for (i, sc) in scenarios.iter().enumerate() {
+        bench_run(step, settings, i, *sc, &mut per_scenario[i], &mut times)?;
+    }
+    for _ in 0..repetitions {
+        for (i, sc) in scenarios.iter().enumerate() {
+            bench_run(step, settings, i, *sc, &mut per_scenario[i], &mut times)?;
+            if i < 2 { &mut raw } else { &mut raw_stress }.extend_from_slice(&times);
+        }
+    }
+    let ticks: Vec<BenchTick> = per_scenario.into_iter().flatten().collect();
+    let split = ticks.iter().position(|t| t.scenario >= 2).unwrap_or(ticks.len());
+    let thesis =
+        BenchSection::from_ticks(&ticks[..split], &mut raw).ok_or(PlanningError::InvalidInput("no tick was timed"))?;
+    let stress = BenchSection::from_ticks(&ticks[split..], &mut raw_stress);
+    Ok(BenchReport { thesis, stress, repetitions, bound: WorkBound::for_settings(&settings), scenarios, ticks })
 }
 
 /// Which Problem 4.1 the `feasible-set` report uses.
