@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use crate::ipopt::{Solution, Solver};
+use crate::ipopt::{HessianMode, Solution, Solver};
 use crate::problem::Problem;
 use crate::transcription::{Family, Transcription};
 
@@ -12,6 +12,9 @@ pub struct NlpSize {
     pub variables: usize,
     pub constraints: usize,
     pub jacobian_nnz: usize,
+    /// Nonzeros of the lower triangle of the exact Hessian; `None` with
+    /// Ipopt's limited-memory approximation.
+    pub hessian_nnz: Option<usize>,
     pub points: usize,
 }
 
@@ -41,15 +44,33 @@ pub fn solve<'p>(
         variables: nlp.layout.n,
         constraints: nlp.rows.len(),
         jacobian_nnz: nlp.jacobian_nnz(),
+        hessian_nnz: match problem.ipopt.hessian_mode()? {
+            HessianMode::LimitedMemory => None,
+            HessianMode::Exact | HessianMode::Auto => Some(nlp.hessian_nnz()),
+        },
         points: nlp.layout.points.len(),
     };
     if !quiet {
+        let hessian = match size.hessian_nnz {
+            Some(n) => format!("exact Hessian, {n} nonzeros (lower triangle)"),
+            None => "limited-memory Hessian".to_owned(),
+        };
         eprintln!(
-            "exo-opt: {}: {} variables, {} constraints, {} Jacobian nonzeros, {} collocation points, Hessian: limited-memory",
-            problem.spec.name, size.variables, size.constraints, size.jacobian_nnz, size.points
+            "exo-opt: {}: {} variables, {} constraints, {} Jacobian nonzeros, {}, {} collocation points",
+            problem.spec.name, size.variables, size.constraints, size.jacobian_nnz, hessian, size.points
         );
     }
-    let mut solver = Solver::new(problem.ipopt.clone());
+    let mut settings = problem.ipopt.clone();
+    if warm_start.is_some() {
+        // Start the barrier near convergence and leave the warm start where
+        // it is (Ipopt's defaults push it 1 % into the interior and restart
+        // μ at 0.1, which undoes most of the warm start); options given in
+        // the problem file win.
+        for (name, value) in [("mu_init", 1e-5), ("bound_push", 1e-6), ("bound_frac", 1e-6)] {
+            settings.options.entry(name.to_owned()).or_insert(crate::ipopt::OptionValue::Num(value));
+        }
+    }
+    let mut solver = Solver::new(settings);
     if quiet {
         solver = solver.quiet();
     }

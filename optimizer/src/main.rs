@@ -123,13 +123,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             let ev = &g.solution.info.evals;
             eprintln!(
-                "  time in evaluations: f {:.2} s, grad {:.2} s, g {:.2} s ({} calls), jac {:.2} s ({} calls)",
+                "  time in evaluations: f {:.2} s, grad {:.2} s, g {:.2} s ({} calls), jac {:.2} s ({} calls), \
+                 hess {:.2} s ({} calls)",
                 ev.f.time.as_secs_f64(),
                 ev.grad.time.as_secs_f64(),
                 ev.g.time.as_secs_f64(),
                 ev.g.calls,
                 ev.jac.time.as_secs_f64(),
-                ev.jac.calls
+                ev.jac.calls,
+                ev.hess.time.as_secs_f64(),
+                ev.hess.calls
             );
             let iters = g.solution.info.iterations.max(1) as f64;
             eprintln!(

@@ -38,7 +38,7 @@ fn standing_still_solves_and_round_trips_as_an_artifact() {
     let (w, _) = solve(&pb, Some(&art), true).unwrap();
     assert!(w.solution.status.is_success(), "{}", w.solution.status);
     assert!(
-        w.solution.info.iterations * 5 < g.solution.info.iterations.max(10),
+        w.solution.info.iterations <= (g.solution.info.iterations / 3).max(3),
         "warm start took {} iterations, the cold start {}",
         w.solution.info.iterations,
         g.solution.info.iterations

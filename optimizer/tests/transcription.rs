@@ -54,3 +54,23 @@ fn sizes_follow_the_layout() {
     assert_eq!(nlp.n(), nlp.layout.points.len() * per_point + 6 * contacts);
     assert_eq!(nlp.m(), nlp.rows.len());
 }
+
+#[test]
+fn hessian_matches_finite_differences_of_the_jacobian() {
+    // Every entry of the full symmetric matrix, in the structure or not, so
+    // that a coupling the structure leaves out (two legs, base position)
+    // shows up as an error too.
+    let pb = flatfoot_small("hermite-simpson");
+    let mut nlp = Transcription::new(&pb);
+    let x = nlp.to_scaled(&perturbed_guess(&nlp));
+    let mut s: u64 = 987;
+    let lambda: Vec<f64> = (0..nlp.m())
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        })
+        .collect();
+    let worst = exo_opt::ipopt::check_hessian(&mut nlp, &x, 0.7, &lambda, 1e-5).unwrap().unwrap();
+    assert!(worst.error < 1e-4, "worst Hessian entry {worst:?}");
+    assert!(nlp.hessian_nnz() > 0);
+}

@@ -21,9 +21,13 @@ use num_dual::Dual64;
 
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
-    Data, ExternalWrench, ReferenceFrame, RneaDerivatives, Scalar, center_of_mass, forward_kinematics_velocity,
-    frame_jacobian, frame_placement, frame_velocity, rnea,
+    Data, ExternalWrench, ReferenceFrame, RneaDerivatives, Scalar, center_of_mass, forward_kinematics_acceleration,
+    forward_kinematics_velocity, frame_classical_acceleration, frame_jacobian, frame_placement, frame_velocity, rnea,
 };
+
+mod hessian;
+
+use hessian::{HessianStructure, HessianWorkspace, PointRows};
 
 use crate::collocation::{Layout, defect_rows};
 use crate::ipopt::{EvalResult, NlpProblem, SparsityPattern};
@@ -35,6 +39,7 @@ pub enum Family {
     Dynamics,
     ContactPose,
     ContactVelocity,
+    ContactAcceleration,
     Friction,
     CenterOfPressure,
     SwingClearance,
@@ -43,6 +48,7 @@ pub enum Family {
     Defect,
     Continuity,
     Periodicity,
+    BetweenPoints,
 }
 
 impl Family {
@@ -51,6 +57,7 @@ impl Family {
             Family::Dynamics => "dynamics (2.10)",
             Family::ContactPose => "contact pose",
             Family::ContactVelocity => "contact velocity",
+            Family::ContactAcceleration => "contact acceleration",
             Family::Friction => "friction pyramid",
             Family::CenterOfPressure => "CoP in shrunk sole",
             Family::SwingClearance => "swing clearance",
@@ -59,6 +66,7 @@ impl Family {
             Family::Defect => "collocation defects",
             Family::Continuity => "domain continuity (2.14)",
             Family::Periodicity => "periodicity (2.12e)",
+            Family::BetweenPoints => "limits between points",
         }
     }
 }
@@ -121,6 +129,10 @@ pub struct Transcription<'p> {
     /// quasi-Newton updates treat all variables alike.
     scale: Vec<f64>,
     x_phys: Vec<f64>,
+    /// Rows of each point's nonlinear constraints.
+    point_rows: Vec<PointRows>,
+    hessian: Option<HessianStructure>,
+    hessian_workspaces: Vec<HessianWorkspace>,
 }
 
 const INF: f64 = f64::INFINITY;
@@ -149,6 +161,9 @@ impl<'p> Transcription<'p> {
             kin_jac: Vec::with_capacity(64 * 36),
             scale: vec![1.0; layout.n],
             x_phys: vec![0.0; layout.n],
+            point_rows: Vec::new(),
+            hessian: None,
+            hessian_workspaces: Vec::new(),
             layout,
         };
         let weight = model.mass * exo_model::model::STANDARD_GRAVITY;
@@ -172,7 +187,16 @@ impl<'p> Transcription<'p> {
         t.eval(&x0, Emit { row: 0, g: None, bounds: Some(&mut rows), pattern: Some(&mut pattern), vals: None, k: 0 });
         t.rows = rows;
         t.pattern = pattern;
+        t.hessian = Some(HessianStructure::new(problem, &t.layout));
+        let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+        t.hessian_workspaces = (0..workers).map(|_| HessianWorkspace::new(model)).collect();
         t
+    }
+
+    /// Number of nonzeros of the lower triangle of the Hessian of the
+    /// Lagrangian (exact Hessian).
+    pub fn hessian_nnz(&self) -> usize {
+        self.hessian.as_ref().map_or(0, |h| h.nnz())
     }
 
     /// Number of Jacobian nonzeros.
@@ -254,8 +278,12 @@ impl<'p> Transcription<'p> {
     }
 
     /// Kinematic rows of point `p` (contact pose and velocity, swing
-    /// corners, CoM height, waypoints), generic over the scalar; `out`
-    /// receives values, `meta` (when given) their bounds and families.
+    /// corners, CoM height, waypoints, and last the contact accelerations),
+    /// generic over the scalar; `out` receives values, `meta` (when given)
+    /// their bounds and families. Only the contact accelerations depend on
+    /// `a` (affinely). With `velocities_ready`, `data` already holds the
+    /// placements and body velocities of (q, v) (left by RNEA), and the
+    /// forward kinematics is not run again unless accelerations are needed.
     #[allow(clippy::too_many_arguments, clippy::needless_range_loop)] // one row builder, generic over the scalar
     fn kinematic_rows<S: Scalar>(
         problem: &Problem,
@@ -264,6 +292,8 @@ impl<'p> Transcription<'p> {
         data: &mut Data<S>,
         q: &[S],
         v: &[S],
+        a: &[S],
+        velocities_ready: bool,
         out: &mut Vec<S>,
         mut meta: Option<&mut Vec<(f64, f64, Family)>>,
     ) {
@@ -276,14 +306,19 @@ impl<'p> Transcription<'p> {
                 m.push((lo, hi, f));
             }
         };
-        forward_kinematics_velocity(model, data, q, v);
+        if Self::acceleration_feet(problem, pt).next().is_some() {
+            forward_kinematics_acceleration(model, data, q, v, a);
+        } else if !velocities_ready {
+            forward_kinematics_velocity(model, data, q, v);
+        }
         let (contact_rows, landing_rows) = Self::kinematic_row_set(problem, pt);
         // Contact feet on their footprint, flat and at rest, at the mesh
-        // knots. Not at the Hermite–Simpson midpoints: there the state is the
-        // Hermite cubic of the knots, so with the pose and the velocity held
-        // at both knots a midpoint pose row is (nearly) implied and would make
-        // the equality Jacobian rank-deficient (midpoint velocity rows, tried
-        // too, slow Ipopt's convergence several-fold).
+        // knots. Not at the Hermite–Simpson midpoints: with the pose and the
+        // velocity held at both knots, the q-defect already gives the foot
+        // zero velocity at the midpoint to first order, so midpoint pose or
+        // velocity rows are nearly dependent on the knots' rows (tried: Ipopt
+        // stalls on the degenerate Jacobian). The acceleration rows below
+        // keep the foot still between the knots instead.
         for &c in pt.contacts.iter().filter(|_| contact_rows && !pt.is_mid) {
             let foot = &problem.feet[c];
             {
@@ -344,6 +379,40 @@ impl<'p> Transcription<'p> {
             let b = problem.spec.bounds.com_height;
             push(c.0[2], b[0], b[1], Family::ComHeight, out);
         }
+        // Contact feet at rest at the acceleration level, `J a + J̇ v = 0`
+        // (the holonomic constraint differentiated twice), once per domain.
+        // With the pose and velocity rows at every knot, the defects leave
+        // the contact feet one free acceleration mode per domain (to first
+        // order): `J a = α` at every knot and `−α/2` at every midpoint. The
+        // foot rests at every knot, yet `v(t)`, the Hermite cubic of (v, a),
+        // moves it by `h·α·s(1−s)(1−2s)` in between (up to 0.1 h α). One row
+        // per domain fixes α; rows at more knots would repeat it (a
+        // degenerate Jacobian, on which Ipopt stalls for hundreds of
+        // iterations).
+        for c in Self::acceleration_feet(problem, pt) {
+            let acc =
+                frame_classical_acceleration(model, data, problem.feet[c].frame, ReferenceFrame::LocalWorldAligned);
+            for r in 0..3 {
+                push(acc.lin.0[r], 0.0, 0.0, Family::ContactAcceleration, out);
+            }
+            for r in 0..3 {
+                push(acc.ang.0[r], 0.0, 0.0, Family::ContactAcceleration, out);
+            }
+        }
+    }
+
+    /// The contact feet whose acceleration rows point `pt` carries: every
+    /// contact foot of the domain at its first knot, unless the domain ends
+    /// with `a` fixed (the final standing posture): there `J a = 0` at the
+    /// last knot already fixes the free mode, and a second row would repeat
+    /// it.
+    fn acceleration_feet<'a>(
+        problem: &'a Problem,
+        pt: &'a crate::collocation::Point,
+    ) -> impl Iterator<Item = usize> + 'a {
+        let dom = &problem.domains[pt.domain];
+        let ends_fixed = pt.domain + 1 == problem.domains.len() && dom.spec.final_posture;
+        pt.contacts.iter().copied().filter(move |_| pt.first && !pt.is_mid && !ends_fixed)
     }
 
     /// Which kinematic equality rows point `pt` carries, so that no two
@@ -433,40 +502,58 @@ impl<'p> Transcription<'p> {
             let mut kin = std::mem::take(&mut self.kin);
             kin.clear();
             let mut meta = Vec::new();
-            Self::kinematic_rows(pb, l, p, &mut self.data, q, v, &mut kin, want_meta.then_some(&mut meta));
+            Self::kinematic_rows(pb, l, p, &mut self.data, q, v, a, true, &mut kin, want_meta.then_some(&mut meta));
             let k0 = e.row;
+            let n_acc = 6 * Self::acceleration_feet(pb, pt).count();
+            if want_meta {
+                self.point_rows.push(PointRows { dynamics: r0, kinematic: k0, n_kinematic: kin.len() });
+            }
             for (i, &val) in kin.iter().enumerate() {
                 let (lo, hi, f) = if want_meta { meta[i] } else { (0.0, 0.0, Family::ContactPose) };
                 e.row(val, lo, hi, f);
             }
             if jac {
+                // Directions q, v for every row, then a for the contact
+                // accelerations (the last `n_acc` rows, the only ones that
+                // depend on a).
                 let nk = kin.len();
+                let nd = nq + nv + nv;
                 let mut kin_d = std::mem::take(&mut self.kin_d);
                 self.kin_jac.clear();
-                self.kin_jac.resize(nk * (nq + nv), 0.0);
+                self.kin_jac.resize(nk * nd, 0.0);
                 let mut qd: Vec<Dual64> = q.iter().map(|&x| Dual64::from(x)).collect();
                 let mut vd: Vec<Dual64> = v.iter().map(|&x| Dual64::from(x)).collect();
-                for dir in 0..nq + nv {
-                    if dir < nq {
-                        qd[dir].eps = 1.0;
-                    } else {
-                        vd[dir - nq].eps = 1.0;
-                    }
+                let mut ad: Vec<Dual64> = a.iter().map(|&x| Dual64::from(x)).collect();
+                let dirs = if n_acc > 0 { nd } else { nq + nv };
+                for dir in 0..dirs {
+                    let slot = |qd: &mut Vec<Dual64>, vd: &mut Vec<Dual64>, ad: &mut Vec<Dual64>, eps: f64| {
+                        if dir < nq {
+                            qd[dir].eps = eps;
+                        } else if dir < nq + nv {
+                            vd[dir - nq].eps = eps;
+                        } else {
+                            ad[dir - nq - nv].eps = eps;
+                        }
+                    };
+                    slot(&mut qd, &mut vd, &mut ad, 1.0);
                     kin_d.clear();
-                    Self::kinematic_rows(pb, l, p, &mut self.dual, &qd, &vd, &mut kin_d, None);
+                    Self::kinematic_rows(pb, l, p, &mut self.dual, &qd, &vd, &ad, false, &mut kin_d, None);
                     for (i, kd) in kin_d.iter().enumerate() {
-                        self.kin_jac[i * (nq + nv) + dir] = kd.eps;
+                        self.kin_jac[i * nd + dir] = kd.eps;
                     }
-                    if dir < nq {
-                        qd[dir].eps = 0.0;
-                    } else {
-                        vd[dir - nq].eps = 0.0;
-                    }
+                    slot(&mut qd, &mut vd, &mut ad, 0.0);
                 }
                 for i in 0..nk {
-                    for c in 0..nq + nv {
-                        let col = if c < nq { iq + c } else { iv + c - nq };
-                        e.jac(k0 + i, col, self.kin_jac[i * (nq + nv) + c]);
+                    let cols = if i >= nk - n_acc { nd } else { nq + nv };
+                    for c in 0..cols {
+                        let col = if c < nq {
+                            iq + c
+                        } else if c < nq + nv {
+                            iv + c - nq
+                        } else {
+                            ia + c - nq - nv
+                        };
+                        e.jac(k0 + i, col, self.kin_jac[i * nd + c]);
                     }
                 }
                 self.kin_d = kin_d;
@@ -474,29 +561,13 @@ impl<'p> Transcription<'p> {
             self.kin = kin;
             // Wrench inequalities (linear: the sole is held flat, so its
             // axes are the world's).
-            let c = &pb.spec.contact;
-            let mu = c.mu / std::f64::consts::SQRT_2;
             for (k, &foot) in pt.contacts.iter().enumerate() {
-                let f = &pb.feet[foot];
                 let w0 = l.wrench(p, k);
                 if self.x_u[w0 + 2] == 0.0 {
                     continue; // unloaded foot: its wrench is fixed to zero
                 }
                 let w = &x[w0..w0 + 6];
-                let lx = f.length / 2.0 - c.cop_margin[0];
-                let ly = f.width / 2.0 - c.cop_margin[1];
-                // Each row: (coefficients on fx, fy, fz, nx, ny, nz) · w ≤ 0.
-                let rows: [([f64; 6], Family); 8] = [
-                    ([1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
-                    ([-1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
-                    ([0.0, 1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
-                    ([0.0, -1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
-                    // CoP x = −n_y / f_z ∈ [−lx, lx]; CoP y = n_x / f_z ∈ [−ly, ly].
-                    ([0.0, 0.0, -lx, 0.0, -1.0, 0.0], Family::CenterOfPressure),
-                    ([0.0, 0.0, -lx, 0.0, 1.0, 0.0], Family::CenterOfPressure),
-                    ([0.0, 0.0, -ly, 1.0, 0.0, 0.0], Family::CenterOfPressure),
-                    ([0.0, 0.0, -ly, -1.0, 0.0, 0.0], Family::CenterOfPressure),
-                ];
+                let rows = Self::wrench_rows(pb, foot);
                 for (coef, fam) in rows {
                     let val: f64 = coef.iter().zip(w).map(|(a, b)| a * b).sum();
                     let r = e.row(val, -INF, 0.0, fam);
@@ -540,6 +611,50 @@ impl<'p> Transcription<'p> {
                 }
             }
         }
+        // Limits between the points (Hermite–Simpson): on an interval τ(t)
+        // and the wrenches are the quadratics through their values at the
+        // knots and the midpoint. In Bernstein form a quadratic's control
+        // points are its end values and `c = 2 x_m − (x_0 + x_1)/2`, and it
+        // stays in their convex hull; the ends are held by the point rows
+        // and bounds, so rows on c make the torque limits, the friction
+        // pyramid, the CoP box and the yaw-moment bound hold for every t
+        // (as `exo-opt check` verifies at 1 ms), not only at the points.
+        for int in &l.intervals {
+            let Some(pm) = int.mid else { continue };
+            let ends = [int.k0, pm, int.k1];
+            let control = [-0.5, 2.0, -0.5];
+            for (i, j) in pb.model.actuated().enumerate() {
+                let cols = ends.map(|p| l.tau(p) + i);
+                let val: f64 = control.iter().zip(&cols).map(|(c, &col)| c * x[col]).sum();
+                let lim = j.limits.effort * (1.0 - BOUND_MARGIN_FRACTION);
+                let r = e.row(val, -lim, lim, Family::BetweenPoints);
+                if jac {
+                    for (&c, &col) in control.iter().zip(&cols) {
+                        e.jac(r, col, c);
+                    }
+                }
+            }
+            let yaw = pb.spec.contact.max_yaw_moment;
+            for (k, &foot) in l.points[pm].contacts.iter().enumerate() {
+                let cols0 = ends.map(|p| l.wrench(p, k));
+                let c1: Vec<f64> =
+                    (0..6).map(|i| control.iter().zip(&cols0).map(|(c, &col)| c * x[col + i]).sum()).collect();
+                let mut rows: Vec<([f64; 6], f64, f64)> =
+                    Self::wrench_rows(pb, foot).iter().map(|(coef, _)| (*coef, -INF, 0.0)).collect();
+                rows.push(([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], -yaw, yaw));
+                for (coef, lo, hi) in rows {
+                    let val: f64 = coef.iter().zip(&c1).map(|(a, b)| a * b).sum();
+                    let r = e.row(val, lo, hi, Family::BetweenPoints);
+                    if jac {
+                        for (i, &cf) in coef.iter().enumerate().filter(|(_, c)| **c != 0.0) {
+                            for (&c, &col) in control.iter().zip(&cols0) {
+                                e.jac(r, col + i, c * cf);
+                            }
+                        }
+                    }
+                }
+            }
+        }
         // Continuity between domains (2.14): q and v.
         for j in 0..l.domain_ends.len().saturating_sub(1) {
             let (pa, pb_) = (l.domain_ends[j].1, l.domain_ends[j + 1].0);
@@ -571,6 +686,30 @@ impl<'p> Transcription<'p> {
                 }
             }
         }
+    }
+
+    /// The wrench inequalities of a flat contact, linear since the sole is
+    /// held flat (its axes are the world's): each row is
+    /// `(coefficients on fx, fy, fz, nx, ny, nz) · w ≤ 0`. The friction
+    /// pyramid inscribed in the cone of μ, and the CoP inside the sole
+    /// shrunk by the margin (2.12b).
+    fn wrench_rows(problem: &Problem, foot: usize) -> [([f64; 6], Family); 8] {
+        let c = &problem.spec.contact;
+        let f = &problem.feet[foot];
+        let mu = c.mu / std::f64::consts::SQRT_2;
+        let lx = f.length / 2.0 - c.cop_margin[0];
+        let ly = f.width / 2.0 - c.cop_margin[1];
+        [
+            ([1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
+            ([-1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
+            ([0.0, 1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
+            ([0.0, -1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
+            // CoP x = −n_y / f_z ∈ [−lx, lx]; CoP y = n_x / f_z ∈ [−ly, ly].
+            ([0.0, 0.0, -lx, 0.0, -1.0, 0.0], Family::CenterOfPressure),
+            ([0.0, 0.0, -lx, 0.0, 1.0, 0.0], Family::CenterOfPressure),
+            ([0.0, 0.0, -ly, 1.0, 0.0, 0.0], Family::CenterOfPressure),
+            ([0.0, 0.0, -ly, -1.0, 0.0, 0.0], Family::CenterOfPressure),
+        ]
     }
 
     /// Value of the running cost.
@@ -692,6 +831,19 @@ impl NlpProblem for Transcription<'_> {
         self.eval(&xp, Emit { row: 0, g: None, bounds: None, pattern: None, vals: Some(vals), k: 0 });
         for (v, &(_, col)) in vals.iter_mut().zip(&self.pattern) {
             *v *= self.scale[col];
+        }
+        self.x_phys = xp;
+        Ok(())
+    }
+    fn hessian_structure(&self) -> Option<SparsityPattern> {
+        self.hessian.as_ref().map(|h| SparsityPattern::from_entries(h.pattern.iter().copied()))
+    }
+    fn hessian_values(&mut self, x: &[f64], obj_factor: f64, lambda: &[f64], vals: &mut [f64]) -> EvalResult {
+        let xp = self.unscale(x);
+        self.lagrangian_hessian(&xp, obj_factor, lambda, vals);
+        let pattern = &self.hessian.as_ref().expect("built with the transcription").pattern;
+        for (v, &(r, c)) in vals.iter_mut().zip(pattern) {
+            *v *= self.scale[r] * self.scale[c];
         }
         self.x_phys = xp;
         Ok(())

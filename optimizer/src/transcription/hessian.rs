@@ -1,0 +1,471 @@
+//! Exact Hessian of the Lagrangian of the transcription.
+//!
+//! Every nonlinear row belongs to one collocation point and depends only on
+//! that point's variables, so the Hessian is block diagonal by point. At
+//! point p Ipopt's Lagrangian is, up to linear terms,
+//!
+//! ```text
+//! φ_p = σ·cost_p + λ_dynᵀ RNEA(q, v, a, w) + λ_kinᵀ k(q, v)
+//! ```
+//!
+//! with the inverse dynamics of thesis (2.10) and the kinematic rows k
+//! (contact pose and velocity, swing corners, waypoints, CoM height).
+//! Its second derivatives have a structure that decides how each block is
+//! computed:
+//! - RNEA is affine in a (`M(q) a`) and in the wrenches (`−J(q)ᵀ w`) and
+//!   quadratic in v; the kinematic rows are affine in v except the contact
+//!   accelerations `J(q) a + J̇(q, v) v`, affine in a and quadratic in v.
+//! - Nothing curves along the base translation: gravity is uniform and the
+//!   wrenches act about frame origins, and the kinematic rows are affine in
+//!   the base position.
+//! - On a kinematic tree, `∂²/∂x_i ∂x_j` of any of these functions vanishes
+//!   unless one of the joints of i and j supports the other: each term of
+//!   RNEA (body forces carried to a joint) and of a frame placement or the
+//!   CoM depends only on the joints of one chain. For a biped the two legs
+//!   never couple.
+//!
+//! So, per point:
+//! - `(q, v) × q`: one hyper-dual pass of φ per pair of coupled
+//!   coordinates (the only second-order passes);
+//! - `v × v`: polarization of the part of φ quadratic in v, by real passes;
+//! - `a × q`: `∂(M(q) λ_dyn + Σ_c J_c(q)ᵀ λ_acc,c)/∂q_i` (dynamics and
+//!   contact accelerations), one `Dual64` RNEA pass per `q_i` with gravity
+//!   off, `v = 0`, `a = λ_dyn` and the wrenches `−λ_acc,c`;
+//! - `w × q`: `−∂(J(q) λ_dyn)/∂q_i` of each contact frame, one `Dual64`
+//!   forward-kinematics pass per `q_i` with `v = λ_dyn`;
+//! - the cost's diagonal.
+//!
+//! Points are independent: they are shared among the machine's cores.
+
+use num_dual::{Dual64, HyperDual64};
+
+use exo_model::spatial::{Force, Vec3};
+use exo_model::{
+    Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar, forward_kinematics_acceleration,
+    forward_kinematics_velocity, frame_classical_acceleration, frame_velocity, rnea,
+};
+
+use super::Transcription;
+use crate::collocation::Layout;
+use crate::problem::Problem;
+
+/// Structure of the Hessian, shared by all points.
+pub(super) struct HessianStructure {
+    /// Coupled pairs of the local `(q, v)` vector (`q_i` is `i`, `v_i` is
+    /// `nq + i`), with the first index ≥ the second.
+    qv_pairs: Vec<(usize, usize)>,
+    /// For each coupled-pair list position of `(v_i, v_i)`: where the cost's
+    /// velocity weight is added.
+    v_diagonal: Vec<usize>,
+    /// The coordinates along which something curves, with the
+    /// acceleration coordinates each is coupled to.
+    curving: Vec<(usize, Vec<usize>)>,
+    /// Model with gravity off, for `M(q) λ` by RNEA.
+    no_gravity: Model,
+    /// Which coordinates move each frame: `moves[frame][dof]`.
+    moves: Vec<Vec<bool>>,
+    /// Global lower-triangle entries, point after point.
+    pub(super) pattern: Vec<(usize, usize)>,
+    /// Range of each point's entries in `pattern`.
+    ranges: Vec<std::ops::Range<usize>>,
+}
+
+impl HessianStructure {
+    pub(super) fn new(problem: &Problem, layout: &Layout) -> HessianStructure {
+        let model = &problem.model;
+        let (nq, nv) = (layout.nq, layout.nv);
+        // Joint of each coordinate (nq = nv: one coordinate per joint).
+        let mut joint_of = vec![0; nv];
+        for (j, joint) in model.joints.iter().enumerate() {
+            joint_of[joint.idx] = j;
+        }
+        let coupled = |i: usize, k: usize| {
+            let (ji, jk) = (joint_of[i], joint_of[k]);
+            model.supports[ji].contains(&jk) || model.supports[jk].contains(&ji)
+        };
+        let curves = |i: usize| {
+            let j = &model.joints[joint_of[i]];
+            !(j.is_base && j.kind == JointKind::Prismatic)
+        };
+        let mut qv_pairs = Vec::new();
+        let mut v_diagonal = vec![0; nv];
+        for a in 0..nq + nv {
+            for b in 0..=a {
+                let (ia, ib) = (a % nq, b % nq);
+                let (a_is_q, b_is_q) = (a < nq, b < nq);
+                if !coupled(ia, ib) || (a_is_q && !curves(ia)) || (b_is_q && !curves(ib)) {
+                    continue;
+                }
+                if a == b && !a_is_q {
+                    v_diagonal[a - nq] = qv_pairs.len();
+                }
+                qv_pairs.push((a, b));
+            }
+        }
+        let curving: Vec<(usize, Vec<usize>)> =
+            (0..nq).filter(|&i| curves(i)).map(|i| (i, (0..nv).filter(|&k| coupled(i, k)).collect())).collect();
+        let moves = model
+            .frames
+            .iter()
+            .map(|f| match f.parent {
+                Some(b) => (0..nv).map(|i| model.supports[b].contains(&joint_of[i])).collect(),
+                None => vec![false; nv],
+            })
+            .collect();
+        let mut no_gravity = model.clone();
+        no_gravity.gravity = Vec3::zeros();
+        let mut s = HessianStructure {
+            qv_pairs,
+            v_diagonal,
+            curving,
+            no_gravity,
+            moves,
+            pattern: Vec::new(),
+            ranges: Vec::new(),
+        };
+        for p in 0..layout.points.len() {
+            let start = s.pattern.len();
+            let mut entries = std::mem::take(&mut s.pattern);
+            s.point_entries(problem, layout, p, |r, c| entries.push((r.max(c), r.min(c))));
+            s.pattern = entries;
+            s.ranges.push(start..s.pattern.len());
+        }
+        s
+    }
+
+    /// The entries of point `p`, in the order [`point_values`] fills them.
+    fn point_entries(&self, problem: &Problem, layout: &Layout, p: usize, mut entry: impl FnMut(usize, usize)) {
+        let (q0, a0, t0) = (layout.q(p), layout.a(p), layout.tau(p));
+        debug_assert_eq!(layout.v(p), q0 + layout.nq, "v follows q");
+        for &(a, b) in &self.qv_pairs {
+            entry(q0 + a, q0 + b);
+        }
+        for (i, coupled) in &self.curving {
+            for &k in coupled {
+                entry(a0 + k, q0 + i);
+            }
+        }
+        for (k, &c) in layout.points[p].contacts.iter().enumerate() {
+            let moves = &self.moves[problem.feet[c].frame];
+            let w0 = layout.wrench(p, k);
+            for (i, _) in self.curving.iter().filter(|(i, _)| moves[*i]) {
+                for r in 0..6 {
+                    entry(w0 + r, q0 + i);
+                }
+            }
+        }
+        for i in 0..layout.nu {
+            entry(t0 + i, t0 + i);
+        }
+        for i in 0..layout.nv {
+            entry(a0 + i, a0 + i);
+        }
+    }
+
+    pub(super) fn nnz(&self) -> usize {
+        self.pattern.len()
+    }
+}
+
+/// Per-thread workspace of the Hessian passes.
+pub(super) struct HessianWorkspace {
+    hyper: Data<HyperDual64>,
+    dual: Data<Dual64>,
+    q: Vec<HyperDual64>,
+    v: Vec<HyperDual64>,
+    a: Vec<HyperDual64>,
+    fext: Vec<ExternalWrench<HyperDual64>>,
+    fext_d: Vec<ExternalWrench<Dual64>>,
+    kin: Vec<HyperDual64>,
+    qd: Vec<Dual64>,
+    lambda_d: Vec<Dual64>,
+    zero_d: Vec<Dual64>,
+    real: Data<f64>,
+    qr: Vec<f64>,
+    vr: Vec<f64>,
+    zero_r: Vec<f64>,
+    /// `Q(e_i)` of the velocity polarization.
+    q_unit: Vec<f64>,
+}
+
+impl HessianWorkspace {
+    pub(super) fn new(model: &Model) -> HessianWorkspace {
+        let nv = model.nv();
+        HessianWorkspace {
+            hyper: Data::new(model),
+            dual: Data::new(model),
+            q: vec![HyperDual64::from(0.0); nv],
+            v: vec![HyperDual64::from(0.0); nv],
+            a: vec![HyperDual64::from(0.0); nv],
+            fext: Vec::with_capacity(2),
+            fext_d: Vec::with_capacity(2),
+            kin: Vec::with_capacity(64),
+            qd: vec![Dual64::from(0.0); nv],
+            lambda_d: vec![Dual64::from(0.0); nv],
+            zero_d: vec![Dual64::from(0.0); nv],
+            real: Data::new(model),
+            qr: vec![0.0; nv],
+            vr: vec![0.0; nv],
+            zero_r: vec![0.0; nv],
+            q_unit: vec![0.0; nv],
+        }
+    }
+}
+
+/// Where the multipliers of a point's nonlinear rows are.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct PointRows {
+    /// First dynamics row (nv rows).
+    pub dynamics: usize,
+    /// First kinematic row.
+    pub kinematic: usize,
+    /// Number of kinematic rows.
+    pub n_kinematic: usize,
+}
+
+/// Everything a point's values depend on, read-only.
+struct Inputs<'a> {
+    problem: &'a Problem,
+    layout: &'a Layout,
+    structure: &'a HessianStructure,
+    rows: &'a [PointRows],
+    x: &'a [f64],
+    sigma: f64,
+    lambda: &'a [f64],
+}
+
+impl Inputs<'_> {
+    /// Fills `vals` (the entries of point `p`, unscaled).
+    fn point_values(&self, p: usize, ws: &mut HessianWorkspace, vals: &mut [f64]) {
+        let (pb, l, s) = (self.problem, self.layout, self.structure);
+        let model = &pb.model;
+        let (nq, nv) = (l.nq, l.nv);
+        let pt = &l.points[p];
+        let x = self.x;
+        let (iq, iv, ia) = (l.q(p), l.v(p), l.a(p));
+        let rows = self.rows[p];
+        let lambda_dyn = &self.lambda[rows.dynamics..rows.dynamics + nv];
+        let lambda_kin = &self.lambda[rows.kinematic..rows.kinematic + rows.n_kinematic];
+        let mut k = 0;
+        // (q, v) × (q, v): hyper-dual passes.
+        for i in 0..nv {
+            ws.q[i] = HyperDual64::from(x[iq + i]);
+            ws.v[i] = HyperDual64::from(x[iv + i]);
+            ws.a[i] = HyperDual64::from(x[ia + i]);
+        }
+        ws.fext.clear();
+        for (c, &foot) in pt.contacts.iter().enumerate() {
+            let w = &x[l.wrench(p, c)..l.wrench(p, c) + 6];
+            let h = |i: usize| HyperDual64::from(w[i]);
+            ws.fext.push(ExternalWrench {
+                frame: pb.feet[foot].frame,
+                wrench: Force { lin: Vec3([h(0), h(1), h(2)]), ang: Vec3([h(3), h(4), h(5)]) },
+            });
+        }
+        // λ of the contact-acceleration rows, the last kinematic rows.
+        let acc_feet: Vec<usize> = Transcription::acceleration_feet(pb, pt).collect();
+        let acc0 = rows.n_kinematic - 6 * acc_feet.len();
+        let lambda_acc = &lambda_kin[acc0..];
+        // v × v: φ is quadratic in v with v-independent curvature,
+        // `λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` (gravity, a and the wrenches
+        // off), so its entries come by polarization of that homogeneous
+        // quadratic Q: `H_ii = 2 Q(e_i)`, `H_ij = Q(e_i + e_j) − Q(e_i) − Q(e_j)`,
+        // from real RNEA passes.
+        for i in 0..nv {
+            ws.qr[i] = x[iq + i];
+            ws.vr[i] = 0.0;
+        }
+        for i in 0..nv {
+            ws.vr[i] = 1.0;
+            ws.q_unit[i] = velocity_quadratic(pb, &s.no_gravity, ws, &acc_feet, lambda_dyn, lambda_acc);
+            ws.vr[i] = 0.0;
+        }
+        for &(a, b) in &s.qv_pairs {
+            if a >= nq && b >= nq {
+                let (i, j) = (a - nq, b - nq);
+                vals[k] = if i == j {
+                    2.0 * ws.q_unit[i]
+                } else {
+                    ws.vr[i] = 1.0;
+                    ws.vr[j] = 1.0;
+                    let qij = velocity_quadratic(pb, &s.no_gravity, ws, &acc_feet, lambda_dyn, lambda_acc);
+                    ws.vr[i] = 0.0;
+                    ws.vr[j] = 0.0;
+                    qij - ws.q_unit[i] - ws.q_unit[j]
+                };
+                k += 1;
+                continue;
+            }
+            seed(&mut ws.q, &mut ws.v, nq, a, |d| d.eps1 = 1.0);
+            seed(&mut ws.q, &mut ws.v, nq, b, |d| d.eps2 = 1.0);
+            let tau = rnea(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a, &ws.fext);
+            let mut phi = 0.0;
+            for (t, &lam) in tau.iter().zip(lambda_dyn) {
+                phi += lam * t.eps1eps2;
+            }
+            if rows.n_kinematic > 0 {
+                ws.kin.clear();
+                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, true, &mut ws.kin, None);
+                debug_assert_eq!(ws.kin.len(), rows.n_kinematic);
+                for (r, &lam) in ws.kin.iter().zip(lambda_kin) {
+                    phi += lam * r.eps1eps2;
+                }
+            }
+            seed(&mut ws.q, &mut ws.v, nq, a, |d| *d = HyperDual64::from(d.re));
+            seed(&mut ws.q, &mut ws.v, nq, b, |d| *d = HyperDual64::from(d.re));
+            vals[k] = phi;
+            k += 1;
+        }
+        // a × q: ∂(M(q) λ_dyn + Σ J_cᵀ λ_acc,c)/∂q_i, the second term from
+        // the contact-acceleration rows `J_c a + J̇_c v` (the last rows of
+        // the kinematic ones): RNEA with gravity off, v = 0, a = λ_dyn and
+        // the wrenches −λ_acc,c at the contact frames.
+        for i in 0..nv {
+            ws.qd[i] = Dual64::from(x[iq + i]);
+            ws.lambda_d[i] = Dual64::from(lambda_dyn[i]);
+        }
+        ws.fext_d.clear();
+        for (j, &c) in acc_feet.iter().enumerate() {
+            let lam = &lambda_acc[6 * j..6 * j + 6];
+            let d = |r: usize| Dual64::from(-lam[r]);
+            ws.fext_d.push(ExternalWrench {
+                frame: pb.feet[c].frame,
+                wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
+            });
+        }
+        for (i, coupled) in &s.curving {
+            ws.qd[*i].eps = 1.0;
+            let m_lambda = rnea(&s.no_gravity, &mut ws.dual, &ws.qd, &ws.zero_d, &ws.lambda_d, &ws.fext_d);
+            for &j in coupled {
+                vals[k] = m_lambda[j].eps;
+                k += 1;
+            }
+            ws.qd[*i].eps = 0.0;
+        }
+        // w × q: −∂(J(q) λ_dyn)/∂q_i of each contact frame, from one
+        // forward-kinematics pass per coordinate.
+        let first_w = k;
+        let n_moving: Vec<usize> = pt
+            .contacts
+            .iter()
+            .map(|&c| s.curving.iter().filter(|(i, _)| s.moves[pb.feet[c].frame][*i]).count())
+            .collect();
+        let mut seen = vec![0usize; pt.contacts.len()];
+        for (i, _) in &s.curving {
+            if !pt.contacts.iter().any(|&c| s.moves[pb.feet[c].frame][*i]) {
+                continue;
+            }
+            ws.qd[*i].eps = 1.0;
+            forward_kinematics_velocity(model, &mut ws.dual, &ws.qd, &ws.lambda_d);
+            let mut base = first_w;
+            for (c, &foot) in pt.contacts.iter().enumerate() {
+                let frame = pb.feet[foot].frame;
+                if s.moves[frame][*i] {
+                    let vel = frame_velocity(model, &ws.dual, frame, ReferenceFrame::LocalWorldAligned);
+                    let at = base + 6 * seen[c];
+                    for r in 0..3 {
+                        vals[at + r] = -vel.lin.0[r].eps;
+                        vals[at + 3 + r] = -vel.ang.0[r].eps;
+                    }
+                    seen[c] += 1;
+                }
+                base += 6 * n_moving[c];
+            }
+            ws.qd[*i].eps = 0.0;
+        }
+        k = first_w + 6 * n_moving.iter().sum::<usize>();
+        // The cost's diagonal (2 σ w_p weight).
+        let cost = &pb.spec.cost;
+        for _ in 0..l.nu {
+            vals[k] = 2.0 * self.sigma * pt.weight * cost.torque;
+            k += 1;
+        }
+        for _ in 0..nv {
+            vals[k] = 2.0 * self.sigma * pt.weight * cost.acceleration;
+            k += 1;
+        }
+        for &d in &s.v_diagonal {
+            vals[d] += 2.0 * self.sigma * pt.weight * cost.velocity;
+        }
+        debug_assert_eq!(k, vals.len(), "point {p}: values and structure disagree");
+    }
+}
+
+/// `Q(v) = λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` at `(ws.qr, ws.vr)`: the part
+/// of φ quadratic in v, by a real RNEA pass with gravity off and the
+/// classical accelerations of the contact frames at `a = 0`.
+fn velocity_quadratic(
+    problem: &Problem,
+    no_gravity: &Model,
+    ws: &mut HessianWorkspace,
+    acc_feet: &[usize],
+    lambda_dyn: &[f64],
+    lambda_acc: &[f64],
+) -> f64 {
+    let tau = rnea(no_gravity, &mut ws.real, &ws.qr, &ws.vr, &ws.zero_r, &[]);
+    let mut q: f64 = tau.iter().zip(lambda_dyn).map(|(t, l)| t * l).sum();
+    if !acc_feet.is_empty() {
+        forward_kinematics_acceleration(no_gravity, &mut ws.real, &ws.qr, &ws.vr, &ws.zero_r);
+        for (j, &c) in acc_feet.iter().enumerate() {
+            let acc = frame_classical_acceleration(
+                no_gravity,
+                &ws.real,
+                problem.feet[c].frame,
+                ReferenceFrame::LocalWorldAligned,
+            );
+            let lam = &lambda_acc[6 * j..6 * j + 6];
+            for r in 0..3 {
+                q += lam[r] * acc.lin.0[r] + lam[3 + r] * acc.ang.0[r];
+            }
+        }
+    }
+    q
+}
+
+/// Applies `f` to local coordinate `idx` of the stacked `(q, v)`.
+#[inline]
+fn seed<S: Scalar>(q: &mut [S], v: &mut [S], nq: usize, idx: usize, f: impl FnOnce(&mut S)) {
+    if idx < nq { f(&mut q[idx]) } else { f(&mut v[idx - nq]) }
+}
+
+impl Transcription<'_> {
+    /// Hessian of the Lagrangian at the physical point `x`, unscaled, in
+    /// the order of the structure's pattern.
+    pub(super) fn lagrangian_hessian(&mut self, x: &[f64], sigma: f64, lambda: &[f64], vals: &mut [f64]) {
+        let structure = self.hessian.as_ref().expect("hessian structure built with the transcription");
+        let inputs =
+            Inputs { problem: self.problem, layout: &self.layout, structure, rows: &self.point_rows, x, sigma, lambda };
+        let n_points = self.layout.points.len();
+        let workers = self.hessian_workspaces.len().clamp(1, n_points.max(1));
+        // Contiguous runs of points, one per worker.
+        let per = n_points.div_ceil(workers);
+        let mut chunks: Vec<(std::ops::Range<usize>, &mut [f64], &mut HessianWorkspace)> = Vec::new();
+        let mut rest = vals;
+        let mut taken = 0;
+        for (w, ws) in self.hessian_workspaces.iter_mut().enumerate().take(workers) {
+            let pts = (w * per).min(n_points)..((w + 1) * per).min(n_points);
+            let end = if pts.is_empty() { taken } else { structure.ranges[pts.end - 1].end };
+            let (mine, tail) = std::mem::take(&mut rest).split_at_mut(end - taken);
+            rest = tail;
+            taken = end;
+            chunks.push((pts, mine, ws));
+        }
+        let run = |(pts, mine, ws): (std::ops::Range<usize>, &mut [f64], &mut HessianWorkspace)| {
+            let base = pts.clone().next().map_or(0, |p| structure.ranges[p].start);
+            for p in pts {
+                let r = &structure.ranges[p];
+                inputs.point_values(p, ws, &mut mine[r.start - base..r.end - base]);
+            }
+        };
+        if chunks.len() == 1 {
+            chunks.into_iter().for_each(run);
+        } else {
+            let run = &run;
+            std::thread::scope(|scope| {
+                for chunk in chunks {
+                    scope.spawn(move || run(chunk));
+                }
+            });
+        }
+    }
+}
