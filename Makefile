@@ -39,11 +39,10 @@ demo: build
 	./target/release/exo-opt model problems/atalante/patient.toml -o $(OUT)/model
 	./target/release/exo-opt model info $(OUT)/model/atalante_patient.urdf
 	./target/release/exo-opt generate problems/flatfoot.toml -o $(OUT)/flatfoot.bin
-	./target/release/exo-opt check $(OUT)/flatfoot.bin || \
-	  echo "demo: exo-opt check reports violations between collocation points (see docs/gait-generation.md)"
+	./target/release/exo-opt check $(OUT)/flatfoot.bin
 	./target/release/exo-opt export $(OUT)/flatfoot.bin --csv $(OUT)/flatfoot-csv
 	./target/release/exo-opt plot $(OUT)/flatfoot.bin -o $(OUT)/flatfoot-plots
-	./target/release/exo-run op-demo --out $(OUT)/op-demo
+	./target/release/exo-run op-demo --artifact $(OUT)/flatfoot.bin --out $(OUT)/op-demo
 	./target/release/exo-run feasible-set --out $(OUT)/feasible-set
 	./target/release/exo-run bench op
 
@@ -59,8 +58,10 @@ test: setup
 	done
 
 ## bench: the criterion benchmarks of the rigid-body algorithms.
-bench: setup
+bench: build
 	$(CARGO) bench -p exo-model --bench dynamics
+	./target/release/exo-opt bench problems/flatfoot.toml --runs 3
+	./target/release/exo-run bench op
 
 clean:
 	$(CARGO) clean

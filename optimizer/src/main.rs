@@ -36,6 +36,19 @@ enum Command {
         #[arg(long)]
         warm_start: Option<PathBuf>,
     },
+    /// Solve a walking problem from scratch RUNS times, without writing an
+    /// artifact, and print the solve time, the iteration count and where
+    /// the time goes per iteration (Ipopt itself, our evaluations).
+    Bench {
+        /// Problem description (TOML).
+        problem: PathBuf,
+        /// Number of solves from scratch (the figures of each, then the median).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Re-verify an artifact without the solver.
     Check {
         artifact: PathBuf,
@@ -157,6 +170,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("wrote {}", output.display());
             Ok(())
         }
+        Command::Bench { problem, runs, json } => bench(&problem, runs.max(1), json),
         Command::Check { artifact, json } => {
             let feasible = exo_opt::check::run_check(&artifact, json)?;
             anyhow::ensure!(feasible, "{}: constraint violations above tolerance", artifact.display());
@@ -177,6 +191,90 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// `exo-opt bench`: solves from scratch, quietly, and reports.
+fn bench(problem: &std::path::Path, runs: usize, json: bool) -> anyhow::Result<()> {
+    let pb = exo_opt::problem::Problem::load(problem)?;
+    let mut rows = Vec::new();
+    let mut size = None;
+    for run in 0..runs {
+        let (g, _) = exo_opt::generate::solve(&pb, None, true)?;
+        anyhow::ensure!(
+            g.solution.status.is_success(),
+            "{}: run {}: Ipopt did not converge ({})",
+            problem.display(),
+            run + 1,
+            g.solution.status
+        );
+        let info = &g.solution.info;
+        let ev = &info.evals;
+        let it = info.iterations.max(1) as f64;
+        let row = serde_json::json!({
+            "wall_s": g.wall_time_s,
+            "iterations": info.iterations,
+            "objective": g.solution.objective,
+            "ipopt_s": info.ipopt_time().as_secs_f64(),
+            "eval_s": ev.eval_time().as_secs_f64(),
+            "per_iteration_ms": {
+                "ipopt": 1e3 * info.ipopt_time().as_secs_f64() / it,
+                "evaluations": 1e3 * ev.eval_time().as_secs_f64() / it,
+                "constraints": 1e3 * ev.g.time.as_secs_f64() / it,
+                "jacobian": 1e3 * ev.jac.time.as_secs_f64() / it,
+                "hessian": 1e3 * ev.hess.time.as_secs_f64() / it,
+            },
+        });
+        if !json {
+            println!(
+                "run {}: {:.1} s, {} iterations, per iteration {:.1} ms in Ipopt and {:.1} ms in our evaluations \
+                 (constraints {:.1}, Jacobian {:.1}, Hessian {:.1})",
+                run + 1,
+                g.wall_time_s,
+                info.iterations,
+                row["per_iteration_ms"]["ipopt"].as_f64().unwrap_or(0.0),
+                row["per_iteration_ms"]["evaluations"].as_f64().unwrap_or(0.0),
+                row["per_iteration_ms"]["constraints"].as_f64().unwrap_or(0.0),
+                row["per_iteration_ms"]["jacobian"].as_f64().unwrap_or(0.0),
+                row["per_iteration_ms"]["hessian"].as_f64().unwrap_or(0.0),
+            );
+        }
+        size = Some(g.size);
+        rows.push(row);
+    }
+    let size = size.expect("at least one run");
+    let mut walls: Vec<f64> = rows.iter().filter_map(|r| r["wall_s"].as_f64()).collect();
+    walls.sort_by(f64::total_cmp);
+    let median = walls[walls.len() / 2];
+    if json {
+        let out = serde_json::json!({
+            "problem": pb.spec.name,
+            "variables": size.variables,
+            "constraints": size.constraints,
+            "jacobian_nnz": size.jacobian_nnz,
+            "hessian_nnz": size.hessian_nnz,
+            "points": size.points,
+            "threads": std::thread::available_parallelism().map_or(1, |n| n.get()),
+            "median_wall_s": median,
+            "runs": rows,
+        });
+        println!("{out}");
+    } else {
+        println!(
+            "{}: {} variables, {} constraints, {} Jacobian and {} Hessian nonzeros, {} points",
+            pb.spec.name,
+            size.variables,
+            size.constraints,
+            size.jacobian_nnz,
+            size.hessian_nnz.map_or("no (limited-memory)".to_owned(), |n| n.to_string()),
+            size.points
+        );
+        println!(
+            "solve from scratch: median {median:.1} s over {runs} runs (min {:.1} s, max {:.1} s)",
+            walls[0],
+            walls[walls.len() - 1]
+        );
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -1,0 +1,49 @@
+//! Regression of the committed flat-foot gait (`generated/flatfoot.bin`):
+//! it passes the independent check, and solving `problems/flatfoot.toml`
+//! again from scratch gives a feasible gait with the same objective.
+
+use std::path::PathBuf;
+
+use exo_model::artifact::Artifact;
+use exo_opt::check::{CheckSettings, check};
+use exo_opt::generate::{build_artifact, solve};
+use exo_opt::problem::Problem;
+
+/// Relative tolerance on the objective. Newton's method converges to the
+/// same local optimum at 1e-6 here; rounding that differs between
+/// machines (FMA, thread split) moves the objective by ~1e-8 relative.
+const OBJECTIVE_RTOL: f64 = 1e-4;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+#[test]
+fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
+    let problem = Problem::load(&root().join("problems/flatfoot.toml")).unwrap();
+    let committed = Artifact::read_for_model(&root().join("generated/flatfoot.bin"), problem.urdf_text.as_bytes())
+        .expect("generated/flatfoot.bin is readable and matches the reference model");
+    assert_eq!(
+        committed.problem_toml, problem.text,
+        "generated/flatfoot.bin was generated from another problems/flatfoot.toml: regenerate it \
+         (exo-opt generate problems/flatfoot.toml)"
+    );
+    let report = check(&committed, &CheckSettings::default()).unwrap();
+    assert!(report.feasible, "{}", report.to_text());
+
+    let (g, nlp) = solve(&problem, None, true).unwrap();
+    assert!(g.solution.status.is_success(), "{}", g.solution.status);
+    let fresh = build_artifact(&nlp, &g.solution.x, &g);
+    let report = check(&fresh, &CheckSettings::default()).unwrap();
+    assert!(report.feasible, "{}", report.to_text());
+    let (a, b) = (fresh.header.objective, committed.header.objective);
+    assert!((a - b).abs() <= OBJECTIVE_RTOL * b.abs(), "objective {a} regenerated, {b} committed");
+    // Same gait, not only the same cost: the knots agree.
+    let worst_q = fresh
+        .knots
+        .iter()
+        .zip(&committed.knots)
+        .flat_map(|(x, y)| x.q.iter().zip(&y.q).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst_q < 1e-3, "largest joint or base coordinate difference {worst_q}");
+}
