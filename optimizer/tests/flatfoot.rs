@@ -21,7 +21,7 @@ fn root() -> PathBuf {
 #[test]
 fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
     let problem = Problem::load(&root().join("problems/flatfoot.toml")).unwrap();
-    let committed = Artifact::read_for_model(&root().join("generated/flatfoot.bin"), problem.urdf_text.as_bytes())
+    let committed = Artifact::read_for_model(root().join("generated/flatfoot.bin"), problem.urdf_text.as_bytes())
         .expect("generated/flatfoot.bin is readable and matches the reference model");
     assert_eq!(
         committed.problem_toml, problem.text,
