@@ -5,10 +5,15 @@
 use crate::problem::{Method, Problem};
 
 /// One collocation point: a mesh knot or a Hermite–Simpson midpoint.
+///
+/// Times, interval lengths and quadrature weights are those of the nominal
+/// durations ([`crate::problem::Duration::nominal`]); a domain whose
+/// duration is free stretches them all by `T / T_nominal`
+/// ([`Layout::ratio`], [`Layout::times`]).
 #[derive(Clone, Debug)]
 pub struct Point {
     pub domain: usize,
-    /// Time [s] from the start of the gait.
+    /// Nominal time [s] from the start of the gait.
     pub t: f64,
     pub is_mid: bool,
     /// First / last mesh knot of its domain.
@@ -33,7 +38,9 @@ pub struct Interval {
 }
 
 /// Variables of every point, in time order:
-/// `[q (nq), v (nv), a (nv), τ (nu), wrenches (6 per contact)]`.
+/// `[q (nq), v (nv), a (nv), τ (nu), wrenches (6 per contact)]`, then one
+/// duration per domain (fixed by its bounds when the domain's is fixed).
+/// The mesh is uniform within a domain: `h = T / intervals`.
 #[derive(Clone, Debug)]
 pub struct Layout {
     pub method: Method,
@@ -46,6 +53,10 @@ pub struct Layout {
     pub n: usize,
     /// For each domain, its first and last mesh-knot point indices.
     pub domain_ends: Vec<(usize, usize)>,
+    /// Index in x of each domain's duration.
+    pub duration_var: Vec<usize>,
+    /// Each domain's nominal duration.
+    pub nominal_duration: Vec<f64>,
 }
 
 impl Layout {
@@ -61,7 +72,7 @@ impl Layout {
         let mut t0 = 0.0;
         for (j, d) in problem.domains.iter().enumerate() {
             let n = d.spec.intervals;
-            let h = d.spec.duration / n as f64;
+            let h = d.spec.duration.nominal() / n as f64;
             let mut push = |t: f64, is_mid: bool, first: bool, last: bool, weight: f64, points: &mut Vec<Point>| {
                 points.push(Point { domain: j, t, is_mid, first, last, offset, contacts: d.contacts.clone(), weight });
                 offset += nq + 2 * nv + nu + 6 * d.contacts.len();
@@ -89,9 +100,46 @@ impl Layout {
                 k0 = k1;
             }
             domain_ends.push((first, k0));
-            t0 += d.spec.duration;
+            t0 += d.spec.duration.nominal();
         }
-        Layout { method, nq, nv, nu, points, intervals, n: offset, domain_ends }
+        let duration_var = (0..problem.domains.len()).map(|j| offset + j).collect();
+        let nominal_duration = problem.domains.iter().map(|d| d.spec.duration.nominal()).collect();
+        Layout {
+            method,
+            nq,
+            nv,
+            nu,
+            points,
+            intervals,
+            n: offset + problem.domains.len(),
+            domain_ends,
+            duration_var,
+            nominal_duration,
+        }
+    }
+    /// `T / T_nominal` of domain `d` at x: the factor on its interval
+    /// lengths and quadrature weights.
+    #[inline]
+    pub fn ratio(&self, x: &[f64], d: usize) -> f64 {
+        x[self.duration_var[d]] / self.nominal_duration[d]
+    }
+    /// Each domain's duration at x.
+    pub fn durations(&self, x: &[f64]) -> Vec<f64> {
+        self.duration_var.iter().map(|&i| x[i]).collect()
+    }
+    /// The time of every point at x (free durations stretch their domain).
+    pub fn times(&self, x: &[f64]) -> Vec<f64> {
+        let mut start = 0.0;
+        let mut out = vec![0.0; self.points.len()];
+        for (d, &(a, b)) in self.domain_ends.iter().enumerate() {
+            let r = self.ratio(x, d);
+            let t0 = self.points[a].t;
+            for (o, pt) in out[a..=b].iter_mut().zip(&self.points[a..=b]) {
+                *o = start + (pt.t - t0) * r;
+            }
+            start += x[self.duration_var[d]];
+        }
+        out
     }
     #[inline]
     pub fn q(&self, p: usize) -> usize {

@@ -120,6 +120,7 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
     let l = &nlp.layout;
     let mut data = Data::new(model);
     let gravity = exo_model::model::STANDARD_GRAVITY;
+    let (times, durations) = (l.times(x), l.durations(x));
     let domains = pb
         .domains
         .iter()
@@ -135,8 +136,8 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
             }
             Domain {
                 name: d.spec.name.clone(),
-                t_start: l.points[a].t,
-                duration: d.spec.duration,
+                t_start: times[a],
+                duration: durations[j],
                 contacts: d
                     .contacts
                     .iter()
@@ -183,7 +184,7 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
             let com_acc = [ftot[0] / model.mass, ftot[1] / model.mass, ftot[2] / model.mass - gravity];
             let omega = (gravity / c.0[2]).sqrt();
             Knot {
-                t: pt.t,
+                t: times[p],
                 domain: pt.domain as u16,
                 is_midpoint: pt.is_mid,
                 tau: x[l.tau(p)..l.tau(p) + l.nu].to_vec(),
@@ -245,17 +246,29 @@ pub fn warm_start_from(
         layout.points.len(),
         layout.nv
     );
+    anyhow::ensure!(
+        art.domains.len() == layout.duration_var.len(),
+        "the artifact has {} domains, the problem {}",
+        art.domains.len(),
+        layout.duration_var.len()
+    );
     let mut x = vec![0.0; layout.n];
+    // Durations from the artifact (free ones may differ from the nominal);
+    // the knots must sit at the same fractions of their domains.
+    for (d, dom) in art.domains.iter().enumerate() {
+        x[layout.duration_var[d]] = dom.duration;
+    }
+    let times = layout.times(&x);
     for (p, (pt, k)) in layout.points.iter().zip(&art.knots).enumerate() {
         anyhow::ensure!(
-            (pt.t - k.t).abs() < 1e-9
+            (times[p] - k.t).abs() < 1e-9
                 && pt.domain == k.domain as usize
                 && pt.is_mid == k.is_midpoint
                 && pt.contacts.len() == k.wrenches.len(),
             "knot {p} of the artifact (t = {}, domain {}) does not match collocation point {p} (t = {}, domain {})",
             k.t,
             k.domain,
-            pt.t,
+            times[p],
             pt.domain
         );
         x[layout.q(p)..layout.q(p) + layout.nq].copy_from_slice(&k.q);

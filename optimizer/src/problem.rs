@@ -108,13 +108,38 @@ pub struct CostSpec {
     pub acceleration: f64,
 }
 
+/// A domain's duration: fixed, or free within bounds.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Duration {
+    Fixed(f64),
+    Free([f64; 2]),
+}
+
+impl Duration {
+    /// Lower and upper bound (equal when fixed).
+    pub fn bounds(&self) -> (f64, f64) {
+        match *self {
+            Duration::Fixed(t) => (t, t),
+            Duration::Free([lo, hi]) => (lo, hi),
+        }
+    }
+    /// The value the transcription's mesh and the initial guess are built
+    /// for: the fixed value, or the middle of the bounds.
+    pub fn nominal(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        0.5 * (lo + hi)
+    }
+}
+
 /// `[[domains]]`: one contact phase.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DomainSpec {
     pub name: String,
-    /// Duration [s] (fixed).
-    pub duration: f64,
+    /// Duration [s]: `duration = 1.0` (fixed) or `duration = [0.8, 1.2]`
+    /// (bounded and free: a variable of the NLP).
+    pub duration: Duration,
     /// Collocation intervals.
     pub intervals: usize,
     /// Feet (names of `[feet]`) resting flat and still on the ground.
@@ -361,7 +386,11 @@ impl Problem {
         let last = spec.domains.len() - 1;
         for (k, d) in spec.domains.iter().enumerate() {
             let field = |f: &str| format!("domains[{k}] ({}).{f}", d.name);
-            positive(&field("duration"), d.duration)?;
+            let (lo, hi) = d.duration.bounds();
+            positive(&field("duration"), lo)?;
+            if !(hi >= lo && hi.is_finite()) {
+                return Err(invalid(&field("duration"), format!("bounds [{lo}, {hi}] must satisfy 0 < lower ≤ upper")));
+            }
             if d.intervals == 0 || d.intervals > 1000 {
                 return Err(invalid(&field("intervals"), format!("must be in 1..=1000, got {}", d.intervals)));
             }

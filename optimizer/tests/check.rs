@@ -93,7 +93,7 @@ fn standing(toml: &str, urdf: &str, q: &[f64], adjust: &dyn Fn(&mut [[f64; 6]]))
     let s = statics(&pb, q, adjust);
     assert!(s.base_residual < 1e-8 * model.mass, "the split balances gravity: {}", s.base_residual);
     let nv = model.nv();
-    let duration = pb.domains[0].spec.duration;
+    let duration = pb.domains[0].spec.duration.nominal();
     let intervals = pb.domains[0].spec.intervals;
     let knots = (0..=2 * intervals)
         .map(|i| Knot {

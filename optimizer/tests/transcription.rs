@@ -13,6 +13,9 @@ fn flatfoot_small(method: &str) -> Problem {
     let text = text
         .replace("intervals = 10", "intervals = 2")
         .replace("intervals = 5", "intervals = 1")
+        // Free durations, so that the derivatives with respect to them
+        // (defects h = T / intervals, cost weights ∝ T) are checked too.
+        .replace("duration = 1.0", "duration = [0.8, 1.2]")
         .replace("method = \"hermite-simpson\"", &format!("method = \"{method}\""));
     Problem::parse(text, &path).unwrap()
 }
@@ -51,7 +54,8 @@ fn sizes_follow_the_layout() {
     assert_eq!(nlp.layout.points.len(), (2 + 1) + 3 * (3 + 2) + (2 + 1));
     let per_point = 18 * 3 + 12;
     let contacts: usize = nlp.layout.points.iter().map(|p| p.contacts.len()).sum();
-    assert_eq!(nlp.n(), nlp.layout.points.len() * per_point + 6 * contacts);
+    // One duration per domain after the points.
+    assert_eq!(nlp.n(), nlp.layout.points.len() * per_point + 6 * contacts + 5);
     assert_eq!(nlp.m(), nlp.rows.len());
 }
 

@@ -68,6 +68,10 @@ pub(super) struct HessianStructure {
     pub(super) pattern: Vec<(usize, usize)>,
     /// Range of each point's entries in `pattern`.
     ranges: Vec<std::ops::Range<usize>>,
+    /// After the points: `(variable, duration variable)` of every v, a and
+    /// τ, whose products with the domain's duration appear in the defects
+    /// (h = T / intervals) and in the cost (weights ∝ T).
+    duration_entries: Vec<(usize, usize)>,
 }
 
 impl HessianStructure {
@@ -122,6 +126,7 @@ impl HessianStructure {
             moves,
             pattern: Vec::new(),
             ranges: Vec::new(),
+            duration_entries: Vec::new(),
         };
         for p in 0..layout.points.len() {
             let start = s.pattern.len();
@@ -129,6 +134,13 @@ impl HessianStructure {
             s.point_entries(problem, layout, p, |r, c| entries.push((r.max(c), r.min(c))));
             s.pattern = entries;
             s.ranges.push(start..s.pattern.len());
+        }
+        for (p, pt) in layout.points.iter().enumerate() {
+            let t = layout.duration_var[pt.domain];
+            for var in (layout.v(p)..layout.v(p) + 2 * layout.nv).chain(layout.tau(p)..layout.tau(p) + layout.nu) {
+                s.duration_entries.push((var, t));
+                s.pattern.push((t, var));
+            }
         }
         s
     }
@@ -374,18 +386,20 @@ impl Inputs<'_> {
             ws.qd[*i].eps = 0.0;
         }
         k = first_w + 6 * n_moving.iter().sum::<usize>();
-        // The cost's diagonal (2 σ w_p weight).
+        // The cost's diagonal (2 σ w_p weight), the weight stretched with
+        // the domain's duration.
         let cost = &pb.spec.cost;
+        let weight = pt.weight * l.ratio(x, pt.domain);
         for _ in 0..l.nu {
-            vals[k] = 2.0 * self.sigma * pt.weight * cost.torque;
+            vals[k] = 2.0 * self.sigma * weight * cost.torque;
             k += 1;
         }
         for _ in 0..nv {
-            vals[k] = 2.0 * self.sigma * pt.weight * cost.acceleration;
+            vals[k] = 2.0 * self.sigma * weight * cost.acceleration;
             k += 1;
         }
         for &d in &s.v_diagonal {
-            vals[d] += 2.0 * self.sigma * pt.weight * cost.velocity;
+            vals[d] += 2.0 * self.sigma * weight * cost.velocity;
         }
         debug_assert_eq!(k, vals.len(), "point {p}: values and structure disagree");
     }
@@ -466,6 +480,53 @@ impl Transcription<'_> {
                     scope.spawn(move || run(chunk));
                 }
             });
+        }
+        self.duration_hessian(x, sigma, lambda, rest);
+    }
+
+    /// The `(v, a, τ) × T` entries, in `vals` (the tail of the values after
+    /// the points): `σ ∂²cost/∂x∂T` and `λ · ∂²defect/∂x∂T` (the defects'
+    /// derivative terms are `h = T / intervals` times their coefficient).
+    fn duration_hessian(&mut self, x: &[f64], sigma: f64, lambda: &[f64], vals: &mut [f64]) {
+        let structure = self.hessian.as_ref().expect("hessian structure built with the transcription");
+        let l = &self.layout;
+        let scratch = &mut self.duration_scratch;
+        for &(var, _) in &structure.duration_entries {
+            scratch[var] = 0.0;
+        }
+        let w = &self.problem.spec.cost;
+        for (p, pt) in l.points.iter().enumerate() {
+            let per_t = 2.0 * sigma * pt.weight / l.nominal_duration[pt.domain];
+            for (start, len, wt) in
+                [(l.tau(p), l.nu, w.torque), (l.v(p), l.nv, w.velocity), (l.a(p), l.nv, w.acceleration)]
+            {
+                for i in start..start + len {
+                    scratch[i] += per_t * wt * x[i];
+                }
+            }
+        }
+        // The defect rows, walked in the order `eval` emits them.
+        let (nq, nv) = (l.nq, l.nv);
+        let mut row = self.defect_row0;
+        let unit = crate::collocation::defect_rows(l.method, 1.0);
+        for int in &l.intervals {
+            let dh_dt = int.h / l.nominal_duration[int.domain];
+            let pts = [int.k0, int.mid.unwrap_or(int.k0), int.k1];
+            for deriv in [nq, nq + nv] {
+                for coef in &unit {
+                    for i in 0..nv {
+                        for j in [1, 3, 5] {
+                            if coef[j] != 0.0 {
+                                scratch[l.points[pts[j / 2]].offset + deriv + i] += lambda[row] * coef[j] * dh_dt;
+                            }
+                        }
+                        row += 1;
+                    }
+                }
+            }
+        }
+        for (v, &(var, _)) in vals.iter_mut().zip(&structure.duration_entries) {
+            *v = scratch[var];
         }
     }
 }

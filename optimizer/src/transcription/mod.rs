@@ -131,6 +131,10 @@ pub struct Transcription<'p> {
     x_phys: Vec<f64>,
     /// Rows of each point's nonlinear constraints.
     point_rows: Vec<PointRows>,
+    /// First collocation-defect row.
+    defect_row0: usize,
+    /// Scratch of the Hessian's duration entries, one per variable.
+    duration_scratch: Vec<f64>,
     hessian: Option<HessianStructure>,
     hessian_workspaces: Vec<HessianWorkspace>,
 }
@@ -162,6 +166,8 @@ impl<'p> Transcription<'p> {
             scale: vec![1.0; layout.n],
             x_phys: vec![0.0; layout.n],
             point_rows: Vec::new(),
+            defect_row0: 0,
+            duration_scratch: vec![0.0; layout.n],
             hessian: None,
             hessian_workspaces: Vec::new(),
             layout,
@@ -209,6 +215,9 @@ impl<'p> Transcription<'p> {
         let model = &pb.model;
         let l = &self.layout;
         let b = &pb.spec.bounds;
+        for (d, &i) in l.duration_var.iter().enumerate() {
+            (self.x_l[i], self.x_u[i]) = pb.domains[d].spec.duration.bounds();
+        }
         for (p, pt) in l.points.iter().enumerate() {
             let (q, v, a, tau) = (l.q(p), l.v(p), l.a(p), l.tau(p));
             // Bounds hold at the collocation points; the trajectory between
@@ -272,6 +281,9 @@ impl<'p> Transcription<'p> {
     /// The initial guess (`crate::guess`), inside the bounds.
     fn initial_guess(&mut self) {
         self.x0 = crate::guess::kinematic_guess(self.problem, &self.layout);
+        for (d, &i) in self.layout.duration_var.iter().enumerate() {
+            self.x0[i] = self.layout.nominal_duration[d];
+        }
         for i in 0..self.layout.n {
             self.x0[i] = self.x0[i].clamp(self.x_l[i], self.x_u[i]);
         }
@@ -581,13 +593,21 @@ impl<'p> Transcription<'p> {
                 }
             }
         }
-        // Collocation defects.
+        // Collocation defects, with h = T_d / intervals: bilinear in the
+        // duration and the derivatives (v, a).
+        if want_meta {
+            self.defect_row0 = e.row;
+        }
         for iv_ in 0..l.intervals.len() {
             let int = l.intervals[iv_];
-            let coefs = defect_rows(l.method, int.h);
+            let ratio = l.ratio(x, int.domain);
+            let coefs = defect_rows(l.method, int.h * ratio);
+            let dh_dt = int.h / l.nominal_duration[int.domain];
+            let per_h = defect_rows(l.method, 1.0);
+            let t_col = l.duration_var[int.domain];
             // (state, derivative) pairs: (q, v) then (v, a).
             for (state, deriv) in [(0usize, nq), (nq, nq + nv)] {
-                for coef in &coefs {
+                for (coef, unit) in coefs.iter().zip(&per_h) {
                     for i in 0..nv {
                         let pts = [int.k0, int.mid.unwrap_or(int.k0), int.k1];
                         let cols = [
@@ -606,6 +626,9 @@ impl<'p> Transcription<'p> {
                                     e.jac(r, col, *c);
                                 }
                             }
+                            // ∂/∂T: the derivative terms (odd slots) are h times their unit coefficient.
+                            let d_t: f64 = (1..6).step_by(2).map(|j| unit[j] * x[cols[j]]).sum();
+                            e.jac(r, t_col, d_t * dh_dt);
                         }
                     }
                 }
@@ -722,15 +745,23 @@ impl<'p> Transcription<'p> {
             g.fill(0.0);
         }
         for (p, pt) in l.points.iter().enumerate() {
+            // The quadrature weight scales with the domain's duration.
+            let ratio = l.ratio(x, pt.domain);
+            let weight = pt.weight * ratio;
+            let mut per_t = 0.0;
             for (start, len, wt) in
                 [(l.tau(p), l.nu, w.torque), (l.v(p), l.nv, w.velocity), (l.a(p), l.nv, w.acceleration)]
             {
                 for i in start..start + len {
-                    f += pt.weight * wt * x[i] * x[i];
+                    f += weight * wt * x[i] * x[i];
+                    per_t += wt * x[i] * x[i];
                     if let Some(g) = grad.as_deref_mut() {
-                        g[i] += 2.0 * pt.weight * wt * x[i];
+                        g[i] += 2.0 * weight * wt * x[i];
                     }
                 }
+            }
+            if let Some(g) = grad.as_deref_mut() {
+                g[l.duration_var[pt.domain]] += pt.weight / l.nominal_duration[pt.domain] * per_t;
             }
         }
         f
