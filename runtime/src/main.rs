@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand, ValueEnum};
 use exo_run::optimal_planning::artifact_step::load_artifact_step;
 use exo_run::optimal_planning::op_demo::{self, ReportModel, SyntheticStep, VelocityProfile};
-use exo_run::optimal_planning::{NominalStep, PlanSource, PlannerSettings};
+use exo_run::optimal_planning::{NominalStep, PlannerSettings};
 
 #[derive(Parser)]
 #[command(
@@ -230,15 +230,6 @@ fn demo(out: &Path, artifact: Option<&Path>, profile: ProfileArg, nodes: usize) 
     Ok(())
 }
 
-fn source_name(s: PlanSource) -> &'static str {
-    match s {
-        PlanSource::Target => "target",
-        PlanSource::Bisection => "bisection",
-        PlanSource::PreviousPlan => "previous",
-        PlanSource::Committed => "committed",
-    }
-}
-
 fn ticks_csv(r: &op_demo::BenchReport) -> String {
     let mut s = String::from("scenario,index,time,min_us,source,feasibility_checks,qp_solves,qp_iterations\n");
     for t in &r.ticks {
@@ -249,7 +240,7 @@ fn ticks_csv(r: &op_demo::BenchReport) -> String {
             t.index,
             t.time,
             t.min_us,
-            source_name(t.source),
+            t.source.name(),
             t.feasibility_checks,
             t.qp_solves,
             t.qp_iterations
@@ -270,7 +261,7 @@ fn tick_json(r: &op_demo::BenchReport, t: &op_demo::BenchTick) -> serde_json::Va
         "index": t.index,
         "time_s": t.time,
         "min_us": t.min_us,
-        "source": source_name(t.source),
+        "source": t.source.name(),
         "feasibility_checks": t.feasibility_checks,
         "qp_solves": t.qp_solves,
         "qp_iterations": t.qp_iterations,
@@ -293,7 +284,7 @@ fn tick_line(r: &op_demo::BenchReport, t: &op_demo::BenchTick) -> String {
         r.scenarios[t.scenario].name(),
         t.index,
         t.time,
-        source_name(t.source),
+        t.source.name(),
         t.min_us,
         t.feasibility_checks,
         t.qp_solves,

@@ -333,23 +333,9 @@ impl<'p> Transcription<'p> {
         // keep the foot still between the knots instead.
         for &c in pt.contacts.iter().filter(|_| contact_rows && !pt.is_mid) {
             let foot = &problem.feet[c];
-            {
-                let x = frame_placement(model, data, foot.frame);
-                let target = [dom.footprint_x[c], foot.lane_y, 0.0];
-                for r in 0..3 {
-                    push(x.trans.0[r] - S::c(target[r]), 0.0, 0.0, Family::ContactPose, out);
-                }
-                let rot = &x.rot.0;
-                for e in [rot[2][0], rot[2][1], rot[1][0]] {
-                    push(e, 0.0, 0.0, Family::ContactPose, out);
-                }
-            }
-            let vel = frame_velocity(model, data, foot.frame, ReferenceFrame::LocalWorldAligned);
-            for r in 0..3 {
-                push(vel.lin.0[r], 0.0, 0.0, Family::ContactVelocity, out);
-            }
-            for r in 0..3 {
-                push(vel.ang.0[r], 0.0, 0.0, Family::ContactVelocity, out);
+            let rows = Self::sole_at_rest(model, data, foot.frame, [dom.footprint_x[c], foot.lane_y, 0.0]);
+            for (i, r) in rows.into_iter().enumerate() {
+                push(r, 0.0, 0.0, if i < 6 { Family::ContactPose } else { Family::ContactVelocity }, out);
             }
         }
         if let Some(s) = dom.swing {
@@ -368,17 +354,8 @@ impl<'p> Transcription<'p> {
             if landing_rows {
                 // Touch-down (2.12f): on the footprint, flat, at rest.
                 let target = [dom.footprint_x[1 - s] + dom.spec.step.unwrap_or(0.0), foot.lane_y, 0.0];
-                for r in 0..3 {
-                    push(x.trans.0[r] - S::c(target[r]), 0.0, 0.0, Family::Waypoint, out);
-                }
-                let rot = &x.rot.0;
-                for e in [rot[2][0], rot[2][1], rot[1][0]] {
-                    push(e, 0.0, 0.0, Family::Waypoint, out);
-                }
-                let vel = frame_velocity(model, data, foot.frame, ReferenceFrame::LocalWorldAligned);
-                for r in 0..3 {
-                    push(vel.lin.0[r], 0.0, 0.0, Family::Waypoint, out);
-                    push(vel.ang.0[r], 0.0, 0.0, Family::Waypoint, out);
+                for r in Self::sole_at_rest(model, data, foot.frame, target) {
+                    push(r, 0.0, 0.0, Family::Waypoint, out);
                 }
             }
             if Some(p) == Self::mid_domain_point(layout, pt.domain) {
@@ -425,6 +402,31 @@ impl<'p> Transcription<'p> {
         let dom = &problem.domains[pt.domain];
         let ends_fixed = pt.domain + 1 == problem.domains.len() && dom.spec.final_posture;
         pt.contacts.iter().copied().filter(move |_| pt.first && !pt.is_mid && !ends_fixed)
+    }
+
+    /// The 12 rows of a sole held still on the ground: its origin on
+    /// `target`, flat (`R₂₀ = R₂₁ = 0` and no yaw, `R₁₀ = 0`), and its
+    /// velocity (linear, angular; local-world-aligned) zero.
+    fn sole_at_rest<S: Scalar>(model: &exo_model::Model, data: &Data<S>, frame: usize, target: [f64; 3]) -> [S; 12] {
+        let x = frame_placement(model, data, frame);
+        let vel = frame_velocity(model, data, frame, ReferenceFrame::LocalWorldAligned);
+        let rot = &x.rot.0;
+        let p = &x.trans.0;
+        let (l, w) = (&vel.lin.0, &vel.ang.0);
+        [
+            p[0] - S::c(target[0]),
+            p[1] - S::c(target[1]),
+            p[2] - S::c(target[2]),
+            rot[2][0],
+            rot[2][1],
+            rot[1][0],
+            l[0],
+            l[1],
+            l[2],
+            w[0],
+            w[1],
+            w[2],
+        ]
     }
 
     /// Which kinematic equality rows point `pt` carries, so that no two

@@ -130,6 +130,18 @@ pub enum PlanSource {
     Committed,
 }
 
+impl PlanSource {
+    /// A short name, for logs and CSV.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanSource::Target => "target",
+            PlanSource::Bisection => "bisection",
+            PlanSource::PreviousPlan => "previous",
+            PlanSource::Committed => "committed",
+        }
+    }
+}
+
 /// Output of one tick of Algorithm 1.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickOutput {

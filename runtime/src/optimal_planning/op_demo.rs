@@ -295,15 +295,6 @@ pub fn run_closed_loop_step(
     Ok(DemoRun { profile, step, rows, feasible, max_terminal_error, max_cop_violation })
 }
 
-fn source_name(s: PlanSource) -> &'static str {
-    match s {
-        PlanSource::Target => "target",
-        PlanSource::Bisection => "bisection",
-        PlanSource::PreviousPlan => "previous",
-        PlanSource::Committed => "committed",
-    }
-}
-
 /// CSV of a run: one row per tick.
 pub fn run_csv(run: &DemoRun) -> String {
     let mut s =
@@ -323,7 +314,7 @@ pub fn run_csv(run: &DemoRun) -> String {
             r.state.y.pos,
             r.state.x.vel,
             r.state.y.vel,
-            source_name(r.source)
+            r.source.name()
         );
     }
     s
