@@ -5,4 +5,6 @@
 
 pub mod lip;
 pub mod optimal_planning;
+pub mod plant;
+pub mod playback;
 pub mod qp;

@@ -1,0 +1,702 @@
+//! The simulated plant: MuJoCo 2.2.2 (Debian `libmujoco-dev`, through `exo-mujoco-sys`) running
+//! a model generated from the same `exo_model::Model` as the controller's (docs/plant.md).
+//!
+//! [`Plant::step`] is one control tick: it applies the motor torques (after the optional
+//! actuation delay), runs [`PlantSettings::substeps`] physics steps of
+//! [`PlantSettings::timestep`], then evaluates the sensors at the new state. The sensors are
+//! those of the robot (thesis §2.1.2): joint encoders (velocity by finite differences of the
+//! encoder positions over the tick), an IMU on the back (orientation, angular velocity, proper
+//! acceleration), and 4 single-axis force sensors under each foot. Ground truth (the exact state,
+//! CoM, contact forces) is for judging a run only, never for the controller.
+//!
+//! Units are SI throughout: m, rad, s, kg, N, N·m.
+
+pub mod convert;
+pub mod mjcf;
+pub mod perturbation;
+
+use std::collections::VecDeque;
+use std::ffi::{CStr, CString, c_char, c_int};
+use std::ptr::NonNull;
+
+use exo_model::Model;
+use exo_model::spatial::{Mat3, Transform, Vec3};
+use exo_mujoco_sys as mj;
+
+pub use convert::CoordinateMap;
+pub use mjcf::{FootSpec, PlantSettings, SoleShape};
+pub use perturbation::{PlantPerturbations, Push};
+
+use perturbation::NoiseRng;
+
+/// Errors of building or running the plant.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    #[error("plant settings: {0}")]
+    Settings(String),
+    #[error("plant model: {0}")]
+    Model(String),
+    #[error("plant perturbations: {0}")]
+    Perturbation(String),
+    #[error("MuJoCo could not compile the generated model: {0}")]
+    Compile(String),
+    #[error("plant input: {0}")]
+    Input(String),
+    #[error("the simulation diverged at t = {time} s ({what})")]
+    Diverged { time: f64, what: String },
+}
+
+/// The readings of the robot's sensors after a tick (SI units).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SensorReadings {
+    /// Simulation time of the readings (s).
+    pub time: f64,
+    /// Joint encoder positions (rad), in model order of the actuated joints.
+    pub encoder_position: Vec<f64>,
+    /// Joint velocities (rad/s) by backward differences of the encoder positions over one tick,
+    /// as on the robot.
+    pub encoder_velocity: Vec<f64>,
+    /// IMU orientation in the world, unit quaternion `(w, x, y, z)` of the IMU frame.
+    pub imu_orientation: [f64; 4],
+    /// IMU angular velocity (rad/s), in the IMU frame.
+    pub imu_angular_velocity: [f64; 3],
+    /// IMU proper acceleration (m/s²), in the IMU frame: `Rᵀ (a − g)`, so `+9.81` along the
+    /// upward axis at rest.
+    pub imu_acceleration: [f64; 3],
+    /// Per foot (in [`PlantSettings::feet`] order), the 4 force sensors (N, compression
+    /// positive, along the sole normal) in the order front-left, front-right, back-left,
+    /// back-right.
+    pub foot_forces: Vec<[f64; 4]>,
+}
+
+impl SensorReadings {
+    /// Roll, pitch, yaw of the IMU orientation (`R = Rz Ry Rx`).
+    pub fn imu_rpy(&self) -> [f64; 3] {
+        convert::quat_to_rpy(self.imu_orientation)
+    }
+}
+
+/// One contact between the robot and the ground (ground truth).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroundContact {
+    /// The robot geom's name (`exo_sole_left`, `exo_crash_left_shin`, …).
+    pub geom: String,
+    /// The body of that geom.
+    pub body: String,
+    /// Index of the foot when the geom is a sole.
+    pub foot: Option<usize>,
+    /// Contact point (world, m).
+    pub position: [f64; 3],
+    /// Force of the ground on the robot (world, N).
+    pub force: [f64; 3],
+}
+
+/// A foot's runtime data.
+#[derive(Clone, Debug)]
+struct FootRt {
+    body: c_int,
+    /// The sole frame in the foot body frame.
+    sole_in_body: Transform<f64>,
+    /// The sensor rectangle in the sole frame: x of the front and back rows, y of the left and
+    /// right columns.
+    x_front: f64,
+    x_back: f64,
+    y_left: f64,
+    y_right: f64,
+}
+
+/// The simulated plant. Owns MuJoCo's `mjModel` and `mjData`.
+pub struct Plant {
+    m: NonNull<mj::mjModel>,
+    d: NonNull<mj::mjData>,
+    xml: String,
+    settings: PlantSettings,
+    perturbations: PlantPerturbations,
+    map: CoordinateMap,
+    n_act: usize,
+    feet: Vec<FootRt>,
+    /// Geom id → foot index, for the sole geoms.
+    geom_foot: Vec<Option<usize>>,
+    floor: c_int,
+    imu_adr: [usize; 3],
+    push_bodies: Vec<c_int>,
+    delay: VecDeque<Vec<f64>>,
+    rng: NoiseRng,
+    prev_encoder: Vec<f64>,
+    readings: SensorReadings,
+    yaw: f64,
+    q: Vec<f64>,
+    v: Vec<f64>,
+    total_mass: f64,
+}
+
+// SAFETY: mjModel and mjData are plain heap memory owned by this value alone; MuJoCo keeps no
+// thread-local state tied to them.
+unsafe impl Send for Plant {}
+
+fn cstr(s: &str) -> CString {
+    CString::new(s).unwrap_or_else(|_| CString::new("?").expect("no NUL"))
+}
+
+/// Loads MJCF text through a MuJoCo virtual file system (nothing touches the disk).
+fn load_xml(xml: &str) -> Result<NonNull<mj::mjModel>, PlantError> {
+    let name = cstr("exo_plant.xml");
+    let layout = std::alloc::Layout::new::<mj::mjVFS>();
+    // SAFETY: mjVFS is plain old data (a few MB of arrays); zeroed is a valid empty VFS, and
+    // mj_defaultVFS initializes it anyway. The file buffer is allocated by MuJoCo
+    // (mj_makeEmptyFileVFS) with the size we give, we fill exactly that many bytes, and
+    // mj_deleteVFS frees it before the VFS itself is deallocated.
+    unsafe {
+        let vfs = std::alloc::alloc_zeroed(layout) as *mut mj::mjVFS;
+        if vfs.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        mj::mj_defaultVFS(vfs);
+        let bytes = xml.as_bytes();
+        let rc = mj::mj_makeEmptyFileVFS(vfs, name.as_ptr(), bytes.len() as c_int);
+        let idx = mj::mj_findFileVFS(vfs, name.as_ptr());
+        if rc != 0 || idx < 0 {
+            mj::mj_deleteVFS(vfs);
+            std::alloc::dealloc(vfs as *mut u8, layout);
+            return Err(PlantError::Compile(format!("could not create the in-memory file (code {rc})")));
+        }
+        let dst = (*vfs).filedata[idx as usize] as *mut u8;
+        std::ptr::copy_nonoverlapping(bytes.as_ptr(), dst, bytes.len());
+        let mut err = [0 as c_char; 1000];
+        let m = mj::mj_loadXML(name.as_ptr(), vfs, err.as_mut_ptr(), err.len() as c_int);
+        mj::mj_deleteVFS(vfs);
+        std::alloc::dealloc(vfs as *mut u8, layout);
+        NonNull::new(m).ok_or_else(|| {
+            let msg = CStr::from_ptr(err.as_ptr()).to_string_lossy().trim().to_string();
+            PlantError::Compile(msg)
+        })
+    }
+}
+
+impl Plant {
+    /// Builds the plant of `model` (the controller's model, e.g. `atalante_patient.urdf`).
+    /// `robot` is the robot-only model (same kinematics, exoskeleton masses only), used to find
+    /// the patient share for [`perturbation::PatientScaling`]; without it the scaling applies to
+    /// whole bodies. The state is `model.neutral()` at rest until [`Plant::reset`].
+    pub fn new(
+        model: &Model,
+        robot: Option<&Model>,
+        settings: PlantSettings,
+        perturbations: PlantPerturbations,
+    ) -> Result<Plant, PlantError> {
+        perturbations.validate().map_err(PlantError::Perturbation)?;
+        let plant_model = perturbations.scaled_model(model, robot)?;
+        let xml = mjcf::generate(&plant_model, &settings)?;
+        let m = load_xml(&xml)?;
+        // SAFETY: m is a valid compiled model; mj_makeData returns NULL only on allocation failure.
+        let d = unsafe { mj::mj_makeData(m.as_ptr()) };
+        let Some(d) = NonNull::new(d) else {
+            // SAFETY: m came from mj_loadXML and is not used afterwards.
+            unsafe { mj::mj_deleteModel(m.as_ptr()) };
+            return Err(PlantError::Compile("mj_makeData failed".into()));
+        };
+        let mut plant = Plant {
+            m,
+            d,
+            xml,
+            settings,
+            perturbations,
+            map: CoordinateMap { floating: false, qpos_adr: vec![], dof_adr: vec![], mj_nq: 0, mj_nv: 0 },
+            n_act: 0,
+            feet: vec![],
+            geom_foot: vec![],
+            floor: -1,
+            imu_adr: [0; 3],
+            push_bodies: vec![],
+            delay: VecDeque::new(),
+            rng: NoiseRng::new(0),
+            prev_encoder: vec![],
+            readings: SensorReadings {
+                time: 0.0,
+                encoder_position: vec![],
+                encoder_velocity: vec![],
+                imu_orientation: [1.0, 0.0, 0.0, 0.0],
+                imu_angular_velocity: [0.0; 3],
+                imu_acceleration: [0.0; 3],
+                foot_forces: vec![],
+            },
+            yaw: 0.0,
+            q: vec![],
+            v: vec![],
+            total_mass: plant_model.mass,
+        };
+        plant.bind(&plant_model)?;
+        let q0 = model.neutral();
+        let v0 = vec![0.0; model.nv()];
+        plant.reset(&q0, &v0)?;
+        Ok(plant)
+    }
+
+    fn id(&self, obj: mj::mjtObj, name: &str) -> Option<c_int> {
+        let c = cstr(name);
+        // SAFETY: valid model and NUL-terminated name.
+        let id = unsafe { mj::mj_name2id(self.m.as_ptr(), obj as c_int, c.as_ptr()) };
+        (id >= 0).then_some(id)
+    }
+
+    /// Looks up every id the plant needs.
+    fn bind(&mut self, model: &Model) -> Result<(), PlantError> {
+        // SAFETY: the model outlives this function and is not mutated while `m` is alive.
+        let m: &mj::mjModel = unsafe { &*self.m.as_ptr() };
+        let miss = |what: &str| PlantError::Model(format!("generated MJCF lacks {what}"));
+        let floating = model.n_base() == 6;
+        let (mut qpos_adr, mut dof_adr) = (vec![], vec![]);
+        for j in model.actuated() {
+            let id = self.id(mj::mjtObj__mjOBJ_JOINT, &j.name).ok_or_else(|| miss(&format!("joint {}", j.name)))?;
+            // SAFETY: id < njnt.
+            unsafe {
+                qpos_adr.push(*m.jnt_qposadr.add(id as usize) as usize);
+                dof_adr.push(*m.jnt_dofadr.add(id as usize) as usize);
+            }
+            let a =
+                self.id(mj::mjtObj__mjOBJ_ACTUATOR, &j.name).ok_or_else(|| miss(&format!("actuator {}", j.name)))?;
+            if a as usize != qpos_adr.len() - 1 {
+                return Err(PlantError::Model("actuators are not in model order".into()));
+            }
+        }
+        self.n_act = qpos_adr.len();
+        self.map = CoordinateMap { floating, qpos_adr, dof_adr, mj_nq: m.nq as usize, mj_nv: m.nv as usize };
+        if m.nu as usize != self.n_act || self.map.exo_n() != model.nv() {
+            return Err(PlantError::Model("MuJoCo's sizes do not match the model".into()));
+        }
+        self.floor = self.id(mj::mjtObj__mjOBJ_GEOM, mjcf::names::FLOOR).ok_or_else(|| miss("the floor"))?;
+        let sens = |name: &str| -> Result<usize, PlantError> {
+            let id = self.id(mj::mjtObj__mjOBJ_SENSOR, name).ok_or_else(|| miss(name))?;
+            // SAFETY: id < nsensor.
+            Ok(unsafe { *m.sensor_adr.add(id as usize) } as usize)
+        };
+        self.imu_adr = [sens(mjcf::names::IMU_QUAT)?, sens(mjcf::names::IMU_GYRO)?, sens(mjcf::names::IMU_ACC)?];
+        self.geom_foot = vec![None; m.ngeom as usize];
+        self.feet.clear();
+        for (k, foot) in self.settings.feet.iter().enumerate() {
+            let fid = model.frame_id(&foot.frame).expect("checked by mjcf::generate");
+            let frame = &model.frames[fid];
+            let link = &model.joints[frame.parent.expect("checked by mjcf::generate")].link;
+            let body = self.id(mj::mjtObj__mjOBJ_BODY, link).ok_or_else(|| miss(&format!("body {link}")))?;
+            let sole_inv = frame.placement.inverse();
+            let corners: Vec<Vec3<f64>> = foot
+                .sensor_frame_names()
+                .iter()
+                .map(|s| {
+                    let f = &model.frames[model.frame_id(s).expect("checked by mjcf::generate")];
+                    if f.parent != frame.parent {
+                        return Err(PlantError::Model(format!(
+                            "force sensor `{s}` is not on the body of `{}`",
+                            foot.frame
+                        )));
+                    }
+                    Ok(sole_inv.act_point(&f.placement.trans))
+                })
+                .collect::<Result<_, _>>()?;
+            let (fl, fr, bl, br) = (corners[0].0, corners[1].0, corners[2].0, corners[3].0);
+            let rect = FootRt {
+                body,
+                sole_in_body: frame.placement,
+                x_front: 0.5 * (fl[0] + fr[0]),
+                x_back: 0.5 * (bl[0] + br[0]),
+                y_left: 0.5 * (fl[1] + bl[1]),
+                y_right: 0.5 * (fr[1] + br[1]),
+            };
+            let tol = 1e-6;
+            let aligned = (fl[0] - fr[0]).abs() < tol
+                && (bl[0] - br[0]).abs() < tol
+                && (fl[1] - bl[1]).abs() < tol
+                && (fr[1] - br[1]).abs() < tol
+                && corners.iter().all(|c| c.0[2].abs() < tol)
+                && rect.x_front - rect.x_back > tol
+                && rect.y_left - rect.y_right > tol;
+            if !aligned {
+                return Err(PlantError::Model(format!(
+                    "foot `{}`: the 4 force sensors must form a rectangle in the sole plane, aligned with the sole \
+                     axes (front-left, front-right, back-left, back-right)",
+                    foot.name
+                )));
+            }
+            self.feet.push(rect);
+            let mut found = false;
+            for g in 0..m.ngeom {
+                // SAFETY: g < ngeom.
+                let gb = unsafe { *m.geom_bodyid.add(g as usize) };
+                let name = self.geom_name(g);
+                if gb == body && name.starts_with(&mjcf::names::sole(&foot.name)) {
+                    self.geom_foot[g as usize] = Some(k);
+                    found = true;
+                }
+            }
+            if !found {
+                return Err(miss(&format!("the sole geom of foot {}", foot.name)));
+            }
+        }
+        self.push_bodies = self
+            .perturbations
+            .push
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                self.id(mj::mjtObj__mjOBJ_BODY, &p.body).filter(|&b| b > 0).ok_or_else(|| {
+                    PlantError::Perturbation(format!("push[{i}]: no moving body `{}` in the model", p.body))
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        self.rng = NoiseRng::new(self.perturbations.noise.seed);
+        Ok(())
+    }
+
+    fn raw(&self) -> (&mj::mjModel, &mj::mjData) {
+        // SAFETY: both pointers are valid for the plant's lifetime and only mutated through &mut self.
+        unsafe { (self.m.as_ref(), self.d.as_ref()) }
+    }
+
+    fn geom_name(&self, g: c_int) -> String {
+        // SAFETY: g < ngeom; mj_id2name returns NULL or a NUL-terminated name inside the model.
+        unsafe {
+            let p = mj::mj_id2name(self.m.as_ptr(), mj::mjtObj__mjOBJ_GEOM as c_int, g);
+            if p.is_null() { String::new() } else { CStr::from_ptr(p).to_string_lossy().into_owned() }
+        }
+    }
+    fn body_name(&self, b: c_int) -> String {
+        // SAFETY: as geom_name.
+        unsafe {
+            let p = mj::mj_id2name(self.m.as_ptr(), mj::mjtObj__mjOBJ_BODY as c_int, b);
+            if p.is_null() { String::new() } else { CStr::from_ptr(p).to_string_lossy().into_owned() }
+        }
+    }
+
+    /// The generated MJCF.
+    pub fn xml(&self) -> &str {
+        &self.xml
+    }
+    /// The settings.
+    pub fn settings(&self) -> &PlantSettings {
+        &self.settings
+    }
+    /// The perturbations.
+    pub fn perturbations(&self) -> &PlantPerturbations {
+        &self.perturbations
+    }
+    /// The coordinate map between exo and MuJoCo.
+    pub fn coordinate_map(&self) -> &CoordinateMap {
+        &self.map
+    }
+    /// Raw MuJoCo pointers, for tests and tools that need more than this wrapper offers. Do not
+    /// free them.
+    pub fn raw_ptrs(&self) -> (*mut mj::mjModel, *mut mj::mjData) {
+        (self.m.as_ptr(), self.d.as_ptr())
+    }
+    /// Simulation time (s).
+    pub fn time(&self) -> f64 {
+        self.raw().1.time
+    }
+    /// Number of actuated joints (the length of `tau`).
+    pub fn n_actuated(&self) -> usize {
+        self.n_act
+    }
+    /// Total mass of the plant (kg), after the patient scaling.
+    pub fn total_mass(&self) -> f64 {
+        self.total_mass
+    }
+
+    /// Sets the state (exo convention, docs/model.md), time 0, and evaluates the sensors. The
+    /// encoders' previous reading is set to `q − v·tick`, so that the first finite-difference
+    /// velocity is `v`; the actuation delay line is filled with zero torques; the noise generator
+    /// restarts from its seed.
+    pub fn reset(&mut self, q: &[f64], v: &[f64]) -> Result<(), PlantError> {
+        let n = self.map.exo_n();
+        if q.len() != n || v.len() != n {
+            return Err(PlantError::Input(format!(
+                "reset: q and v must have {n} entries, got {} and {}",
+                q.len(),
+                v.len()
+            )));
+        }
+        if q.iter().chain(v).any(|x| !x.is_finite()) {
+            return Err(PlantError::Input("reset: non-finite state".into()));
+        }
+        // SAFETY: valid model/data; qpos/qvel have nq/nv entries; the slices are dropped before
+        // mj_forward.
+        unsafe {
+            mj::mj_resetData(self.m.as_ptr(), self.d.as_ptr());
+            let d = self.d.as_mut();
+            let qpos = std::slice::from_raw_parts_mut(d.qpos, self.map.mj_nq);
+            let qvel = std::slice::from_raw_parts_mut(d.qvel, self.map.mj_nv);
+            self.map.exo_to_mujoco(q, v, qpos, qvel);
+            mj::mj_forward(self.m.as_ptr(), self.d.as_ptr());
+        }
+        self.yaw = if self.map.floating { q[5] } else { 0.0 };
+        self.rng = NoiseRng::new(self.perturbations.noise.seed);
+        self.delay = (0..self.perturbations.actuation.delay_ticks).map(|_| vec![0.0; self.n_act]).collect();
+        self.update_truth();
+        let nb = self.map.n_base();
+        let tick = self.settings.tick();
+        self.prev_encoder = (0..self.n_act).map(|k| q[nb + k] - v[nb + k] * tick).collect();
+        self.update_sensors();
+        Ok(())
+    }
+
+    /// One control tick: `tau` (N·m, actuated joints in model order; clamped by MuJoCo to
+    /// ±effort) is applied after the actuation delay, then `substeps` physics steps run and the
+    /// sensors are evaluated at the new state.
+    pub fn step(&mut self, tau: &[f64]) -> Result<(), PlantError> {
+        if tau.len() != self.n_act {
+            return Err(PlantError::Input(format!("step: tau must have {} entries, got {}", self.n_act, tau.len())));
+        }
+        if tau.iter().any(|x| !x.is_finite()) {
+            return Err(PlantError::Input("step: non-finite torque".into()));
+        }
+        self.delay.push_back(tau.to_vec());
+        let applied = self.delay.pop_front().expect("just pushed");
+        let (m, d) = (self.m.as_ptr(), self.d.as_ptr());
+        for _ in 0..self.settings.substeps {
+            // SAFETY: valid model/data; ctrl has nu entries, xfrc_applied 6·nbody.
+            unsafe {
+                let dd = &mut *d;
+                std::ptr::copy_nonoverlapping(applied.as_ptr(), dd.ctrl, self.n_act);
+                let nbody = (*m).nbody as usize;
+                let xfrc = std::slice::from_raw_parts_mut(dd.xfrc_applied, 6 * nbody);
+                xfrc.fill(0.0);
+                for (p, &b) in self.perturbations.push.iter().zip(&self.push_bodies) {
+                    if p.active(dd.time) {
+                        for k in 0..3 {
+                            xfrc[6 * b as usize + k] += p.force[k];
+                        }
+                    }
+                }
+                mj::mj_step(m, d);
+            }
+        }
+        // SAFETY: as above; mj_forward evaluates positions, velocities, contacts, constraint
+        // forces and sensors at the new state without integrating.
+        unsafe { mj::mj_forward(m, d) };
+        let (_, dd) = self.raw();
+        let bad = dd.warning[mj::mjtWarning__mjWARN_BADQACC as usize].number > 0
+            || dd.warning[mj::mjtWarning__mjWARN_BADQPOS as usize].number > 0
+            || dd.warning[mj::mjtWarning__mjWARN_BADQVEL as usize].number > 0;
+        if bad {
+            return Err(PlantError::Diverged {
+                time: dd.time,
+                what: "MuJoCo reported a bad qpos, qvel or qacc".into(),
+            });
+        }
+        self.update_truth();
+        self.update_sensors();
+        Ok(())
+    }
+
+    fn update_truth(&mut self) {
+        let n = self.map.exo_n();
+        let (mut q, mut v) = (vec![0.0; n], vec![0.0; n]);
+        {
+            let (_, d) = self.raw();
+            // SAFETY: qpos/qvel have nq/nv entries.
+            let (qpos, qvel) = unsafe {
+                (std::slice::from_raw_parts(d.qpos, self.map.mj_nq), std::slice::from_raw_parts(d.qvel, self.map.mj_nv))
+            };
+            self.map.mujoco_to_exo(qpos, qvel, Some(self.yaw), &mut q, &mut v);
+        }
+        if self.map.floating {
+            self.yaw = q[5];
+        }
+        self.q = q;
+        self.v = v;
+    }
+
+    fn update_sensors(&mut self) {
+        let noise = self.perturbations.noise.clone();
+        let nb = self.map.n_base();
+        let tick = self.settings.tick();
+        let enc: Vec<f64> = (0..self.n_act).map(|k| self.q[nb + k] + self.rng.gauss(noise.encoder)).collect();
+        let vel: Vec<f64> = enc.iter().zip(&self.prev_encoder).map(|(a, b)| (a - b) / tick).collect();
+        self.prev_encoder.clone_from(&enc);
+        let (_, d) = self.raw();
+        // SAFETY: sensor addresses come from sensor_adr; framequat has 4 values, gyro and
+        // accelerometer 3.
+        let (quat, gyro, acc) = unsafe {
+            let s = d.sensordata;
+            let [a0, a1, a2] = self.imu_adr;
+            (
+                [*s.add(a0), *s.add(a0 + 1), *s.add(a0 + 2), *s.add(a0 + 3)],
+                [*s.add(a1), *s.add(a1 + 1), *s.add(a1 + 2)],
+                [*s.add(a2), *s.add(a2 + 1), *s.add(a2 + 2)],
+            )
+        };
+        let time = d.time;
+        let forces = self.foot_sensor_forces();
+        let rng = &mut self.rng;
+        let gyro = gyro.map(|x| x + rng.gauss(noise.gyro));
+        let acc = acc.map(|x| x + rng.gauss(noise.accelerometer));
+        let quat = if noise.orientation > 0.0 {
+            let dv = [rng.gauss(noise.orientation), rng.gauss(noise.orientation), rng.gauss(noise.orientation)];
+            perturb_quat(quat, dv)
+        } else {
+            quat
+        };
+        let forces = forces.into_iter().map(|f| f.map(|x| x + rng.gauss(noise.force))).collect();
+        self.readings = SensorReadings {
+            time,
+            encoder_position: enc,
+            encoder_velocity: vel,
+            imu_orientation: quat,
+            imu_angular_velocity: gyro,
+            imu_acceleration: acc,
+            foot_forces: forces,
+        };
+    }
+
+    /// The sensor readings of the last tick (or of the reset).
+    pub fn sensors(&self) -> &SensorReadings {
+        &self.readings
+    }
+
+    /// Ground truth: the configuration in exo's convention (yaw continuous across ±π).
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+    /// Ground truth: `v = q̇` in exo's convention.
+    pub fn v(&self) -> &[f64] {
+        &self.v
+    }
+    /// Ground truth: the centre of mass of the whole robot (world, m).
+    pub fn com(&self) -> [f64; 3] {
+        let (_, d) = self.raw();
+        // SAFETY: subtree_com has 3·nbody entries; body 0 (the world) holds the whole model.
+        unsafe { [*d.subtree_com, *d.subtree_com.add(1), *d.subtree_com.add(2)] }
+    }
+
+    /// Ground truth: every contact between the robot and the ground at the current state.
+    pub fn ground_contacts(&self) -> Vec<GroundContact> {
+        let (m, d) = self.raw();
+        let mut out = Vec::new();
+        for i in 0..d.ncon {
+            // SAFETY: i < ncon; contact and efc arrays are those of the last mj_forward.
+            let c = unsafe { &*d.contact.add(i as usize) };
+            let (robot_geom, sign) = if c.geom1 == self.floor {
+                (c.geom2, 1.0) // force on geom2 is along +normal
+            } else if c.geom2 == self.floor {
+                (c.geom1, -1.0)
+            } else {
+                continue;
+            };
+            let mut f = [0.0; 6];
+            // SAFETY: valid model/data and contact id; f has 6 entries.
+            unsafe { mj::mj_contactForce(self.m.as_ptr(), self.d.as_ptr(), i, f.as_mut_ptr()) };
+            // The contact frame's rows are its axes in the world (normal first).
+            let r = &c.frame;
+            let world = [0, 1, 2].map(|k| sign * (r[k] * f[0] + r[3 + k] * f[1] + r[6 + k] * f[2]));
+            // SAFETY: robot_geom < ngeom.
+            let body = unsafe { *m.geom_bodyid.add(robot_geom as usize) };
+            out.push(GroundContact {
+                geom: self.geom_name(robot_geom),
+                body: self.body_name(body),
+                foot: self.geom_foot[robot_geom as usize],
+                position: c.pos,
+                force: world,
+            });
+        }
+        out
+    }
+
+    /// Ground truth: whether a geom other than a sole touches the ground (a fall).
+    pub fn non_foot_ground_contact(&self) -> bool {
+        self.ground_contacts().iter().any(|c| c.foot.is_none())
+    }
+
+    /// Ground truth: total force of the ground on each foot (world, N).
+    pub fn foot_contact_forces(&self) -> Vec<[f64; 3]> {
+        let mut out = vec![[0.0; 3]; self.feet.len()];
+        for c in self.ground_contacts() {
+            if let Some(k) = c.foot {
+                for (o, f) in out[k].iter_mut().zip(c.force) {
+                    *o += f;
+                }
+            }
+        }
+        out
+    }
+
+    /// The noise-free force sensors: each contact's force on the sole, projected on the sole
+    /// normal, is split among the 4 sensors by bilinear weights of the contact point in the
+    /// sensor rectangle — the static load sharing of a rigid plate on 4 load cells, which
+    /// preserves the total normal force and the centre of pressure (thesis §2.1.2: the CoP is
+    /// estimated from these 4 sensors). A contact outside the rectangle extrapolates (a
+    /// negative reading is a cell in tension).
+    fn foot_sensor_forces(&self) -> Vec<[f64; 4]> {
+        let (_, d) = self.raw();
+        let mut out = vec![[0.0; 4]; self.feet.len()];
+        let contacts = self.ground_contacts();
+        for (k, foot) in self.feet.iter().enumerate() {
+            // SAFETY: xpos/xmat have 3/9 entries per body.
+            let (p, r) = unsafe {
+                let b = foot.body as usize;
+                let p = Vec3([*d.xpos.add(3 * b), *d.xpos.add(3 * b + 1), *d.xpos.add(3 * b + 2)]);
+                let mut r = Mat3([[0.0; 3]; 3]);
+                for i in 0..3 {
+                    for j in 0..3 {
+                        r.0[i][j] = *d.xmat.add(9 * b + 3 * i + j);
+                    }
+                }
+                (p, r)
+            };
+            let sole = Transform { rot: r, trans: p }.compose(&foot.sole_in_body);
+            let inv = sole.inverse();
+            for c in contacts.iter().filter(|c| c.foot == Some(k)) {
+                let local = inv.act_point(&Vec3(c.position)).0;
+                let fz = sole.rot.tr_mul_vec(&Vec3(c.force)).0[2];
+                let u = (local[0] - foot.x_back) / (foot.x_front - foot.x_back); // 1 at the front
+                let w = (local[1] - foot.y_right) / (foot.y_left - foot.y_right); // 1 at the left
+                out[k][0] += fz * u * w;
+                out[k][1] += fz * u * (1.0 - w);
+                out[k][2] += fz * (1.0 - u) * w;
+                out[k][3] += fz * (1.0 - u) * (1.0 - w);
+            }
+        }
+        out
+    }
+
+    /// MuJoCo's joint-space inertia matrix at the current state, dense row-major `nv × nv` in
+    /// MuJoCo's velocity coordinates (for tests and diagnostics).
+    pub fn mujoco_mass_matrix(&self) -> Vec<f64> {
+        let nv = self.map.mj_nv;
+        let mut out = vec![0.0; nv * nv];
+        // SAFETY: qM is valid after mj_forward; out has nv·nv entries.
+        unsafe { mj::mj_fullM(self.m.as_ptr(), out.as_mut_ptr(), self.d.as_ref().qM) };
+        out
+    }
+
+    /// MuJoCo's bias forces `C(q, v) + g(q)` at the current state (MuJoCo velocity coordinates).
+    pub fn mujoco_bias(&self) -> Vec<f64> {
+        let (_, d) = self.raw();
+        // SAFETY: qfrc_bias has nv entries.
+        unsafe { std::slice::from_raw_parts(d.qfrc_bias, self.map.mj_nv).to_vec() }
+    }
+}
+
+impl Drop for Plant {
+    fn drop(&mut self) {
+        // SAFETY: both were created by MuJoCo for this plant and are never used again.
+        unsafe {
+            mj::mj_deleteData(self.d.as_ptr());
+            mj::mj_deleteModel(self.m.as_ptr());
+        }
+    }
+}
+
+/// `q ⊗ exp(δ/2)`: the orientation rotated by the small body-frame rotation vector `δ` (rad).
+fn perturb_quat(q: [f64; 4], dv: [f64; 3]) -> [f64; 4] {
+    let a = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
+    let (s, c) = (a * 0.5).sin_cos();
+    let k = if a > 1e-12 { s / a } else { 0.5 };
+    let e = [c, k * dv[0], k * dv[1], k * dv[2]];
+    let r = [
+        q[0] * e[0] - q[1] * e[1] - q[2] * e[2] - q[3] * e[3],
+        q[0] * e[1] + q[1] * e[0] + q[2] * e[3] - q[3] * e[2],
+        q[0] * e[2] - q[1] * e[3] + q[2] * e[0] + q[3] * e[1],
+        q[0] * e[3] + q[1] * e[2] - q[2] * e[1] + q[3] * e[0],
+    ];
+    let n = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2] + r[3] * r[3]).sqrt();
+    r.map(|x| x / n)
+}

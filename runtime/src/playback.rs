@@ -1,0 +1,350 @@
+//! Playback of a gait artifact as an endless walk (thesis §2.1.1, §2.2.1):
+//! the start domains, then the cyclic domain and its mirror image in turn
+//! for as long as the requested duration allows, then the stop domains.
+//!
+//! A cyclic domain D satisfies (2.12e): its end state is the mirror image of
+//! its start state moved forward by one step, `x(T) = M x(0) + s e_x`. So D
+//! followed by `M D + s e_x` (the mirrored copy, moved forward by s) is
+//! continuous, and so is `M D + s e_x` followed by `D + 2 s e_x`: an odd
+//! number of copies ends in the state D ends in, moved forward by an even
+//! number of steps, where the stop domains take over.
+//!
+//! [`Playback::sample_into`] allocates nothing: it is called every tick.
+
+use exo_model::artifact::{Artifact, MirrorSpec, Sample};
+
+/// Errors building a [`Playback`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlaybackError {
+    #[error("{origin}: the artifact has no cyclic domain to play in a loop (domains: {domains})")]
+    NoCyclicDomain { origin: String, domains: String },
+    #[error("{origin}: the artifact has {count} cyclic domains; playback loops exactly one")]
+    SeveralCyclicDomains { origin: String, count: usize },
+    #[error("{origin}: cyclic domain `{domain}` has no mirror map")]
+    NoMirror { origin: String, domain: String },
+    #[error("{origin}: cyclic domain `{domain}`: {message}")]
+    BadMirror { origin: String, domain: String, message: String },
+    #[error("requested duration {0} s is not a positive finite number")]
+    BadDuration(f64),
+}
+
+/// One piece of the walk: a domain of the artifact, possibly mirrored,
+/// moved forward along x.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Index in [`Artifact::domains`].
+    pub domain: usize,
+    /// Played as the mirror image (left and right swapped).
+    pub mirrored: bool,
+    /// Walk time at which the segment starts [s].
+    pub start: f64,
+    pub duration: f64,
+    /// Added to every x coordinate (base, CoM, CoP, DCM, support polygon) [m].
+    pub x_offset: f64,
+}
+
+/// The reference at one instant of the walk, in world coordinates.
+#[derive(Clone, Debug)]
+pub struct Reference {
+    /// Walk time [s].
+    pub t: f64,
+    /// Index in [`Playback::segments`].
+    pub segment: usize,
+    /// Index in [`Artifact::domains`].
+    pub domain: usize,
+    pub mirrored: bool,
+    pub q: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    /// Actuated torques.
+    pub tau: Vec<f64>,
+    pub com: [f64; 3],
+    pub com_vel: [f64; 3],
+    pub com_acc: [f64; 3],
+    /// CoP (2.9), world x-y.
+    pub cop: [f64; 2],
+    /// DCM (2.8), world x-y.
+    pub dcm: [f64; 2],
+    /// Indices in [`Artifact::contact_frames`] of the feet on the ground
+    /// (after mirroring); the support foot of §2.1.1 is the first.
+    pub contacts: Vec<usize>,
+    sample: Sample,
+}
+
+/// The walk: segments and the artifact they play.
+#[derive(Clone, Debug)]
+pub struct Playback {
+    artifact: Artifact,
+    segments: Vec<Segment>,
+    duration: f64,
+    cyclic: usize,
+    mirror: MirrorSpec,
+    /// The mirror map restricted to the actuated coordinates.
+    tau_perm: Vec<usize>,
+    tau_sign: Vec<f64>,
+    /// Mirror image of each contact frame (index in `contact_frames`).
+    frame_mirror: Vec<usize>,
+    /// Contacts of each domain, as indices in `contact_frames`.
+    domain_contacts: Vec<Vec<usize>>,
+    /// Step of the cyclic domain, s of (2.12e) [m].
+    step: f64,
+}
+
+impl Playback {
+    /// The walk of `artifact` that fits in `duration` seconds: the start
+    /// and stop domains once, and the largest odd number of copies of the
+    /// cyclic domain (at least one) that keeps the total within `duration`.
+    /// `origin` names the artifact in errors.
+    pub fn new(artifact: Artifact, duration: f64, origin: &str) -> Result<Playback, PlaybackError> {
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(PlaybackError::BadDuration(duration));
+        }
+        let origin = origin.to_owned();
+        let cyclic: Vec<usize> = (0..artifact.domains.len()).filter(|&d| artifact.domains[d].cyclic).collect();
+        let c = match cyclic[..] {
+            [c] => c,
+            [] => {
+                let domains = artifact.domains.iter().map(|d| d.name.as_str()).collect::<Vec<_>>().join(", ");
+                return Err(PlaybackError::NoCyclicDomain { origin, domains });
+            }
+            _ => return Err(PlaybackError::SeveralCyclicDomains { origin, count: cyclic.len() }),
+        };
+        let dom = &artifact.domains[c];
+        let bad =
+            |message: String| PlaybackError::BadMirror { origin: origin.clone(), domain: dom.name.clone(), message };
+        let mirror = dom
+            .mirror
+            .clone()
+            .ok_or_else(|| PlaybackError::NoMirror { origin: origin.clone(), domain: dom.name.clone() })?;
+        let nq = artifact.header.nq;
+        if mirror.perm.len() != nq || mirror.sign.len() != nq || mirror.perm.iter().any(|&p| p >= nq) {
+            return Err(bad(format!("the map has {} entries for nq = {nq}", mirror.perm.len())));
+        }
+        // τ: the map restricted to the actuated coordinates.
+        let mut tau_perm = Vec::with_capacity(artifact.actuated.len());
+        let mut tau_sign = Vec::with_capacity(artifact.actuated.len());
+        for &j in &artifact.actuated {
+            let image = mirror.perm[j];
+            let k =
+                artifact.actuated.iter().position(|&a| a == image).ok_or_else(|| {
+                    bad(format!("actuated coordinate {j} mirrors onto {image}, which is not actuated"))
+                })?;
+            tau_perm.push(k);
+            tau_sign.push(mirror.sign[j]);
+        }
+        let frame_mirror = mirror_frames(&artifact).map_err(bad)?;
+        let domain_contacts = artifact
+            .domains
+            .iter()
+            .map(|d| {
+                d.contacts
+                    .iter()
+                    .map(|ct| artifact.contact_frames.iter().position(|f| *f == ct.frame).unwrap_or(0))
+                    .collect()
+            })
+            .collect();
+        // The step s of (2.12e): x(T) = M x(0) + s e_x, read off the base x.
+        let first = artifact.knots.iter().find(|k| k.domain as usize == c).expect("validated: every domain has knots");
+        let last = artifact.knots.iter().rev().find(|k| k.domain as usize == c).expect("validated");
+        let step = last.q[0] - mirror.sign[0] * first.q[mirror.perm[0]];
+        // Segments: start domains, 2k + 1 copies of the cyclic one, stop domains.
+        let fixed: f64 = artifact.domains.iter().enumerate().filter(|(d, _)| *d != c).map(|(_, d)| d.duration).sum();
+        let copies = {
+            let room = ((duration - fixed) / dom.duration).floor();
+            let n = if room.is_finite() && room >= 1.0 { room.min(1e6) as usize } else { 1 };
+            if n % 2 == 0 { n - 1 } else { n }
+        };
+        let mut segments = Vec::new();
+        let mut t = 0.0;
+        let mut push = |domain: usize, mirrored: bool, x_offset: f64, segments: &mut Vec<Segment>| {
+            let duration = artifact.domains[domain].duration;
+            segments.push(Segment { domain, mirrored, start: t, duration, x_offset });
+            t += duration;
+        };
+        for d in 0..c {
+            push(d, false, 0.0, &mut segments);
+        }
+        for i in 0..copies {
+            // Copy i starts where copy i − 1 ended: copy i is moved by i s,
+            // and mirrored when i is odd.
+            push(c, i % 2 == 1, step * i as f64, &mut segments);
+        }
+        let stop_offset = step * (copies - 1) as f64;
+        for d in c + 1..artifact.domains.len() {
+            push(d, false, stop_offset, &mut segments);
+        }
+        let duration = t;
+        Ok(Playback {
+            segments,
+            duration,
+            cyclic: c,
+            mirror,
+            tau_perm,
+            tau_sign,
+            frame_mirror,
+            domain_contacts,
+            step,
+            artifact,
+        })
+    }
+
+    pub fn artifact(&self) -> &Artifact {
+        &self.artifact
+    }
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+    /// Total duration of the walk [s].
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+    /// Index of the cyclic domain in [`Artifact::domains`].
+    pub fn cyclic_domain(&self) -> usize {
+        self.cyclic
+    }
+    /// The step s of (2.12e) [m].
+    pub fn step(&self) -> f64 {
+        self.step
+    }
+    /// Number of steps walked: the single-support segments.
+    pub fn steps(&self) -> usize {
+        self.segments.iter().filter(|s| self.artifact.domains[s.domain].contacts.len() == 1).count()
+    }
+
+    /// A reference sized for this walk, so that [`Playback::sample_into`]
+    /// never allocates.
+    pub fn reference(&self) -> Reference {
+        let h = &self.artifact.header;
+        let most_contacts = self.domain_contacts.iter().map(Vec::len).max().unwrap_or(0);
+        Reference {
+            t: 0.0,
+            segment: 0,
+            domain: 0,
+            mirrored: false,
+            q: vec![0.0; h.nq],
+            v: vec![0.0; h.nv],
+            a: vec![0.0; h.nv],
+            tau: vec![0.0; self.artifact.actuated.len()],
+            com: [0.0; 3],
+            com_vel: [0.0; 3],
+            com_acc: [0.0; 3],
+            cop: [0.0; 2],
+            dcm: [0.0; 2],
+            contacts: Vec::with_capacity(most_contacts),
+            sample: Sample::for_artifact(&self.artifact),
+        }
+    }
+
+    /// The segment playing at walk time `t` (clamped into [0, duration];
+    /// at a boundary, the later segment).
+    pub fn segment_at(&self, t: f64) -> usize {
+        let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, self.duration) };
+        let k = self.segments.partition_point(|s| s.start <= t);
+        k.saturating_sub(1).min(self.segments.len() - 1)
+    }
+
+    /// The reference at walk time `t` into `out` (from
+    /// [`Playback::reference`]); allocates nothing.
+    pub fn sample_into(&self, t: f64, out: &mut Reference) {
+        let k = self.segment_at(t);
+        let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, self.duration) };
+        self.sample_segment_into(k, t - self.segments[k].start, out);
+        out.t = t;
+    }
+
+    /// The reference `local` seconds into segment `k` (clamped into the
+    /// segment), e.g. both sides of a boundary exactly.
+    pub fn sample_segment_into(&self, k: usize, local: f64, out: &mut Reference) {
+        let seg = self.segments[k];
+        let dom = &self.artifact.domains[seg.domain];
+        let local = local.clamp(0.0, seg.duration);
+        // Inside the domain, away from the neighbour's knots at the ends.
+        let t_art = (dom.t_start + local).clamp(dom.t_start, dom.t_start + dom.duration);
+        let s = &mut out.sample;
+        self.artifact.sample_into(t_art, s);
+        if s.domain != seg.domain {
+            // At the domain's own end the artifact gives the next domain's
+            // first knot (same state by continuity); keep this domain's.
+            self.artifact.sample_into(t_art - 1e-12 * dom.duration.max(1.0), s);
+        }
+        out.t = seg.start + local;
+        out.segment = k;
+        out.domain = seg.domain;
+        out.mirrored = seg.mirrored;
+        out.contacts.clear();
+        let m = &self.mirror;
+        if seg.mirrored {
+            m.apply_into(&s.q, &mut out.q);
+            m.apply_into(&s.v, &mut out.v);
+            m.apply_into(&s.a, &mut out.a);
+            for (i, t) in out.tau.iter_mut().enumerate() {
+                *t = self.tau_sign[i] * s.tau[self.tau_perm[i]];
+            }
+            let flip = |v: [f64; 3]| [v[0], -v[1], v[2]];
+            out.com = flip(s.com);
+            out.com_vel = flip(s.com_vel);
+            out.com_acc = flip(s.com_acc);
+            out.cop = [s.cop[0], -s.cop[1]];
+            out.dcm = [s.dcm[0], -s.dcm[1]];
+            out.contacts.extend(self.domain_contacts[seg.domain].iter().map(|&f| self.frame_mirror[f]));
+        } else {
+            out.q.copy_from_slice(&s.q);
+            out.v.copy_from_slice(&s.v);
+            out.a.copy_from_slice(&s.a);
+            out.tau.copy_from_slice(&s.tau);
+            out.com = s.com;
+            out.com_vel = s.com_vel;
+            out.com_acc = s.com_acc;
+            out.cop = s.cop;
+            out.dcm = s.dcm;
+            out.contacts.extend_from_slice(&self.domain_contacts[seg.domain]);
+        }
+        out.q[0] += seg.x_offset;
+        out.com[0] += seg.x_offset;
+        out.cop[0] += seg.x_offset;
+        out.dcm[0] += seg.x_offset;
+    }
+
+    /// The support polygon of segment `k`, world x-y (mirrored and moved
+    /// like the segment).
+    pub fn support_polygon(&self, k: usize) -> Vec<[f64; 2]> {
+        let seg = self.segments[k];
+        let poly = &self.artifact.domains[seg.domain].support_polygon;
+        let mut out: Vec<[f64; 2]> =
+            poly.iter().map(|p| [p[0] + seg.x_offset, if seg.mirrored { -p[1] } else { p[1] }]).collect();
+        if seg.mirrored {
+            out.reverse(); // keep counter-clockwise
+        }
+        out
+    }
+}
+
+/// The mirror image of each contact frame, by the `[symmetry]` name
+/// fragments of the problem the artifact was solved from (`left`/`right`
+/// by default).
+fn mirror_frames(artifact: &Artifact) -> Result<Vec<usize>, String> {
+    let (left, right) = toml::from_str::<toml::Table>(&artifact.problem_toml)
+        .ok()
+        .and_then(|t| {
+            let s = t.get("symmetry")?.as_table()?;
+            Some((s.get("left")?.as_str()?.to_owned(), s.get("right")?.as_str()?.to_owned()))
+        })
+        .unwrap_or_else(|| ("left".to_owned(), "right".to_owned()));
+    let frames = &artifact.contact_frames;
+    frames
+        .iter()
+        .map(|f| {
+            let image = if f.contains(&left) {
+                f.replace(&left, &right)
+            } else if f.contains(&right) {
+                f.replace(&right, &left)
+            } else {
+                f.clone()
+            };
+            frames
+                .iter()
+                .position(|g| *g == image)
+                .ok_or_else(|| format!("contact frame `{f}` mirrors onto `{image}`, which is not a contact frame"))
+        })
+        .collect()
+}
