@@ -8,3 +8,4 @@ pub mod optimal_planning;
 pub mod plant;
 pub mod playback;
 pub mod qp;
+pub mod stack_of_tasks;

@@ -1,5 +1,6 @@
 //! `exo-run`: plays a gait artifact in closed loop at 1 kHz; Optimal Planning
-//! tools (`feasible-set`, `op-demo`, `bench op`).
+//! tools (`feasible-set`, `op-demo`, `bench op`); `bench sot` for the
+//! Stack-of-Tasks solver.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -100,6 +101,29 @@ enum BenchCommand {
         /// Also write one CSV row per tick index (timing and work) to this file.
         #[arg(long)]
         ticks_csv: Option<std::path::PathBuf>,
+    },
+    /// Solve time of the hierarchical Stack-of-Tasks solver on stacks shaped
+    /// like SoT₁ (thesis §2.3.3): n = 18 accelerations; level 0 both feet
+    /// poses (12 rows), level 1 horizontal CoM acceleration (2), level 2 back
+    /// orientation (3), level 3 joint posture (12); bounds on all 18.
+    ///
+    /// Random dense Jacobians and targets, `stacks` different stacks each
+    /// solved `repeats` times; per stack the fastest solve is kept (the work
+    /// without OS preemption) and mean/p50/p99/max are over the stacks; the
+    /// raw figures (every solve) are printed too.
+    Sot {
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Different random stacks.
+        #[arg(long, default_value_t = 2000)]
+        stacks: usize,
+        /// Repetitions of each stack.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Seed of the random stacks.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -386,6 +410,133 @@ fn bench_op(
     Ok(())
 }
 
+/// Deterministic xorshift64* for `bench sot`.
+struct BenchRng(u64);
+
+impl BenchRng {
+    fn unit(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
+
+/// Owned data of one SoT₁-shaped stack: (matrix, rhs) per level, bounds.
+struct Sot1Stack {
+    levels: Vec<(Vec<f64>, Vec<f64>)>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+fn sot1_stack(rng: &mut BenchRng) -> Sot1Stack {
+    const N: usize = 18;
+    let mut levels = Vec::new();
+    for rows in [12, 2, 3] {
+        let a = (0..rows * N).map(|_| rng.range(-1.0, 1.0)).collect();
+        let b = (0..rows).map(|_| rng.range(-2.0, 2.0)).collect();
+        levels.push((a, b));
+    }
+    // Posture of the 12 actuated joints (coordinates 6..18).
+    let mut a = vec![0.0; 12 * N];
+    for i in 0..12 {
+        a[i * N + 6 + i] = 1.0;
+    }
+    levels.push((a, (0..12).map(|_| rng.range(-4.0, 4.0)).collect()));
+    let lower = (0..N).map(|_| -rng.range(0.5, 3.0)).collect();
+    let upper = (0..N).map(|_| rng.range(0.5, 3.0)).collect();
+    Sot1Stack { levels, lower, upper }
+}
+
+fn stats(samples: &mut [f64]) -> serde_json::Value {
+    samples.sort_by(f64::total_cmp);
+    let q = |p: f64| samples[((samples.len() - 1) as f64 * p).round() as usize];
+    serde_json::json!({
+        "mean_us": samples.iter().sum::<f64>() / samples.len() as f64,
+        "p50_us": q(0.5), "p99_us": q(0.99), "max_us": q(1.0), "solves": samples.len(),
+    })
+}
+
+fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Result<()> {
+    use exo_run::stack_of_tasks::{
+        HardConstraints, HierarchicalSolver, Level, SotDims, SotSettings, SotStatus, StackProblem,
+    };
+    if stacks == 0 || repeats == 0 {
+        anyhow::bail!("--stacks and --repeats must be at least 1");
+    }
+    let mut rng = BenchRng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let data: Vec<Sot1Stack> = (0..stacks).map(|_| sot1_stack(&mut rng)).collect();
+    let dims = SotDims { n: 18, max_levels: 4, max_eq_rows: 12, max_ineq_rows: 0, max_hard_rows: 0 };
+    let mut solver = HierarchicalSolver::new(dims, SotSettings::default());
+    let (mut fastest, mut raw) = (Vec::with_capacity(stacks), Vec::with_capacity(stacks * repeats));
+    let (mut max_qp, mut max_qp_iter, mut max_prox, mut active_bounds) = (0, 0, 0, 0usize);
+    let mut not_solved = 0usize;
+    for s in &data {
+        let levels: Vec<Level<'_>> = s.levels.iter().map(|(a, b)| Level::equalities(a, b)).collect();
+        let problem = StackProblem {
+            n: 18,
+            hard: HardConstraints { lower: &s.lower, upper: &s.upper, ..HardConstraints::default() },
+            levels: &levels,
+        };
+        let mut best = f64::INFINITY;
+        for _ in 0..repeats {
+            let t = std::time::Instant::now();
+            let st = solver.solve(&problem);
+            let us = t.elapsed().as_secs_f64() * 1e6;
+            std::hint::black_box(solver.solution());
+            not_solved += usize::from(st != SotStatus::Solved);
+            raw.push(us);
+            best = best.min(us);
+        }
+        fastest.push(best);
+        let info = solver.info();
+        max_qp = max_qp.max(info.qp_solves);
+        max_qp_iter = max_qp_iter.max(info.qp_iterations);
+        max_prox = max_prox.max(info.proximal_iterations);
+        let x = solver.solution();
+        active_bounds += (0..18).filter(|&i| x[i] <= s.lower[i] + 1e-9 || x[i] >= s.upper[i] - 1e-9).count();
+    }
+    let (per, all) = (stats(&mut fastest), stats(&mut raw));
+    let mean_active = active_bounds as f64 / stacks as f64;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "statistic": "per stack the fastest of `repeats` solves; mean/p50/p99/max over the stacks",
+                "per_stack": per, "raw": all, "stacks": stacks, "repeats": repeats, "seed": seed,
+                "not_solved": not_solved, "max_qp_solves": max_qp, "max_qp_iterations": max_qp_iter,
+                "max_proximal_iterations": max_prox, "mean_active_bounds": mean_active,
+            })
+        );
+    } else {
+        let line = |v: &serde_json::Value| {
+            format!(
+                "mean {:8.3} us   p50 {:8.3} us   p99 {:8.3} us   max {:8.3} us",
+                v["mean_us"].as_f64().unwrap_or(f64::NAN),
+                v["p50_us"].as_f64().unwrap_or(f64::NAN),
+                v["p99_us"].as_f64().unwrap_or(f64::NAN),
+                v["max_us"].as_f64().unwrap_or(f64::NAN)
+            )
+        };
+        println!(
+            "bench sot: hierarchical solver, SoT1-shaped stacks (n = 18; 12, 2, 3, 12 rows; 18 bounds), \
+             {stacks} random stacks x {repeats} solves"
+        );
+        println!("  per stack, fastest of the {repeats} solves:");
+        println!("    {}", line(&per));
+        println!("  raw, every solve as it ran (includes OS preemption):");
+        println!("    {}", line(&all));
+        println!(
+            "  work per solve: at most {max_qp} QPs, {max_qp_iter} active-set changes, {max_prox} proximal \
+             iterations; {mean_active:.2} bounds active on average; {not_solved} solves not `Solved`"
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -396,6 +547,9 @@ fn main() -> ExitCode {
         Command::OpDemo { out, artifact, profile, nodes } => report(demo(&out, artifact.as_deref(), profile, nodes)),
         Command::Bench { what: BenchCommand::Op { json, repeats, stress, nodes, artifact, ticks_csv } } => {
             report(bench_op(json, repeats, stress, nodes, artifact.as_deref(), ticks_csv.as_deref()))
+        }
+        Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed } } => {
+            report(bench_sot(json, stacks, repeats, seed))
         }
     }
 }
