@@ -5,6 +5,7 @@
 
 pub mod lip;
 pub mod optimal_planning;
+pub mod passive_controller;
 pub mod plant;
 pub mod playback;
 pub mod qp;

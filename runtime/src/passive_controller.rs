@@ -1,0 +1,420 @@
+//! Atalante's passive walking controller, thesis §2.3 (Figure 2.8): the
+//! offline trajectory stabilized by DCM feedback (2.18) and admittance
+//! control (2.19) inside the hierarchical inverse kinematics SoT₁
+//! (2.38)–(2.45), whose joint accelerations are integrated twice into joint
+//! targets tracked by a high-gain PD (2.46).
+//!
+//! Everything is expressed in the world frame. The thesis writes the CoM
+//! quantities in the local frame under the support foot (§2.1.1); the two
+//! differ by a translation along the ground and a yaw that the feet tasks
+//! keep at its nominal value, and every quantity below is a difference or a
+//! derivative, so the laws are the same.
+//!
+//! [`PassiveController::tick`] allocates nothing once built.
+
+use num_dual::Dual64;
+
+use exo_model::spatial::Mat3;
+use exo_model::{
+    Data, FrameId, Model, ReferenceFrame, center_of_mass, center_of_mass_velocity, com_jacobian,
+    forward_kinematics_acceleration, forward_kinematics_velocity, frame_classical_acceleration, frame_jacobian,
+    frame_jacobian_drift, frame_placement, frame_velocity,
+};
+
+use crate::playback::Reference;
+use crate::stack_of_tasks::{
+    HardConstraints, HierarchicalSolver, Level, SotDims, SotSettings, SotStatus, StackProblem,
+};
+
+/// Gains and limits of the passive controller.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PassiveSettings {
+    /// Control period [s].
+    pub dt: f64,
+    /// DCM feedback (2.18): `k_p`, `k_i`, `k_d` per horizontal axis.
+    pub dcm_kp: [f64; 2],
+    pub dcm_ki: [f64; 2],
+    pub dcm_kd: [f64; 2],
+    /// Bound on `|∫(ξ* − ξ)|` per axis [m s] (anti wind-up).
+    pub dcm_integral_limit: f64,
+    /// Admittance gain A of (2.19) per axis [1/s²].
+    pub admittance: [f64; 2],
+    /// Feet pose tasks (2.38)–(2.40): stiffness and damping.
+    pub feet_kp: f64,
+    pub feet_kd: f64,
+    /// Back orientation task (2.43)–(2.44).
+    pub back_kp: f64,
+    pub back_kd: f64,
+    /// Joint posture task (2.45).
+    pub posture_kp: f64,
+    pub posture_kd: f64,
+    /// Bound on the actuated joints' target acceleration [rad/s²].
+    pub max_joint_acceleration: f64,
+    /// PD (2.46) on the actuated joints.
+    pub pd_kp: f64,
+    pub pd_kd: f64,
+    /// Add the nominal torques τ* of the artifact to the PD (feed-forward).
+    pub feedforward: bool,
+}
+
+impl Default for PassiveSettings {
+    fn default() -> Self {
+        PassiveSettings {
+            dt: 1e-3,
+            dcm_kp: [2.0, 2.0],
+            dcm_ki: [0.0, 0.0],
+            dcm_kd: [0.0, 0.0],
+            dcm_integral_limit: 0.1,
+            admittance: [15.0, 15.0],
+            feet_kp: 400.0,
+            feet_kd: 40.0,
+            back_kp: 100.0,
+            back_kd: 20.0,
+            posture_kp: 100.0,
+            posture_kd: 20.0,
+            max_joint_acceleration: 200.0,
+            pd_kp: 3000.0,
+            pd_kd: 60.0,
+            feedforward: true,
+        }
+    }
+}
+
+/// The measured state the controller runs on (from the estimator, or the
+/// simulator's ground truth in tests).
+#[derive(Clone, Copy, Debug)]
+pub struct Measured<'a> {
+    pub q: &'a [f64],
+    pub v: &'a [f64],
+    /// Measured CoP (2.9), world x-y.
+    pub cop: [f64; 2],
+}
+
+/// What the controller computed at a tick.
+#[derive(Clone, Debug, Default)]
+pub struct PassiveOutput {
+    /// Actuated joint torques (2.46), clamped to the effort limits.
+    pub tau: Vec<f64>,
+    /// Joint targets `(q_t, q̇_t)` (actuated joints).
+    pub q_target: Vec<f64>,
+    pub v_target: Vec<f64>,
+    /// SoT₁ solution q̈ₜ (all nv coordinates).
+    pub qdd: Vec<f64>,
+    /// Desired CoP p^d (2.18) and desired CoM acceleration c̈^d (2.19).
+    pub cop_desired: [f64; 2],
+    pub com_acc_desired: [f64; 2],
+    /// Measured and reference CoM, DCM.
+    pub com: [f64; 3],
+    pub dcm: [f64; 2],
+    /// Task error `‖J q̈ − b‖` of each SoT₁ level at the solution.
+    pub task_errors: [f64; 4],
+    pub status: Option<SotStatus>,
+}
+
+/// Errors of a tick.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PassiveError {
+    #[error("the measured {0} is not finite")]
+    NonFinite(&'static str),
+    #[error("the SoT solver failed: {0:?}")]
+    Solver(SotStatus),
+}
+
+const LEVELS: usize = 4;
+
+/// The passive walking controller of thesis §2.3.
+pub struct PassiveController {
+    model: Model,
+    settings: PassiveSettings,
+    feet: Vec<FrameId>,
+    back: FrameId,
+    /// Velocity index of each actuated joint.
+    actuated: Vec<usize>,
+    data: Data<f64>,
+    dual: Data<Dual64>,
+    qd: Vec<Dual64>,
+    vd: Vec<Dual64>,
+    zero: Vec<f64>,
+    solver: HierarchicalSolver,
+    /// Row-major task matrices and right-hand sides per level.
+    a: [Vec<f64>; LEVELS],
+    b: [Vec<f64>; LEVELS],
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    integral: [f64; 2],
+    started: bool,
+    out: PassiveOutput,
+    /// Nominal feet poses, velocities, accelerations; back orientation.
+    nominal: Nominal,
+}
+
+#[derive(Clone, Debug)]
+struct Nominal {
+    feet_pos: Vec<[f64; 3]>,
+    feet_rot: Vec<Mat3<f64>>,
+    feet_vel: Vec<[f64; 6]>,
+    feet_acc: Vec<[f64; 6]>,
+    back_rot: Mat3<f64>,
+    back_omega: [f64; 3],
+    back_alpha: [f64; 3],
+}
+
+impl PassiveController {
+    /// A controller for `model` (the one the artifact was solved for) with
+    /// the given feet frames (the artifact's contact frames) and back frame.
+    pub fn new(
+        model: &Model,
+        feet: &[&str],
+        back: &str,
+        settings: PassiveSettings,
+    ) -> Result<PassiveController, String> {
+        let frame =
+            |name: &str| model.frame_id(name).ok_or_else(|| format!("no frame `{name}` in model {}", model.name));
+        let feet: Vec<FrameId> = feet.iter().map(|f| frame(f)).collect::<Result<_, _>>()?;
+        let back = frame(back)?;
+        let nv = model.nv();
+        let actuated: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+        let rows = [6 * feet.len(), 2, 3, nv];
+        let dims = SotDims {
+            n: nv,
+            max_levels: LEVELS,
+            max_eq_rows: *rows.iter().max().expect("four levels"),
+            max_ineq_rows: 0,
+            max_hard_rows: 0,
+        };
+        let nu = actuated.len();
+        Ok(PassiveController {
+            model: model.clone(),
+            settings,
+            data: Data::new(model),
+            dual: Data::new(model),
+            qd: vec![Dual64::from(0.0); nv],
+            vd: vec![Dual64::from(0.0); nv],
+            zero: vec![0.0; nv],
+            solver: HierarchicalSolver::new(dims, SotSettings::default()),
+            a: rows.map(|r| vec![0.0; r * nv]),
+            b: rows.map(|r| vec![0.0; r]),
+            lower: vec![f64::NEG_INFINITY; nv],
+            upper: vec![f64::INFINITY; nv],
+            integral: [0.0; 2],
+            started: false,
+            out: PassiveOutput {
+                tau: vec![0.0; nu],
+                q_target: vec![0.0; nu],
+                v_target: vec![0.0; nu],
+                qdd: vec![0.0; nv],
+                ..PassiveOutput::default()
+            },
+            nominal: Nominal {
+                feet_pos: vec![[0.0; 3]; feet.len()],
+                feet_rot: vec![Mat3::identity(); feet.len()],
+                feet_vel: vec![[0.0; 6]; feet.len()],
+                feet_acc: vec![[0.0; 6]; feet.len()],
+                back_rot: Mat3::identity(),
+                back_omega: [0.0; 3],
+                back_alpha: [0.0; 3],
+            },
+            feet,
+            back,
+            actuated,
+        })
+    }
+
+    pub fn settings(&self) -> &PassiveSettings {
+        &self.settings
+    }
+
+    /// Restarts the joint-target integrator and the DCM integral.
+    pub fn reset(&mut self) {
+        self.started = false;
+        self.integral = [0.0; 2];
+    }
+
+    /// One control tick: reference `r` at this instant, measured state `m`.
+    pub fn tick(&mut self, r: &Reference, m: &Measured<'_>) -> Result<&PassiveOutput, PassiveError> {
+        let nv = self.model.nv();
+        if m.q.iter().any(|x| !x.is_finite()) {
+            return Err(PassiveError::NonFinite("q"));
+        }
+        if m.v.iter().any(|x| !x.is_finite()) {
+            return Err(PassiveError::NonFinite("v"));
+        }
+        if !(m.cop[0].is_finite() && m.cop[1].is_finite()) {
+            return Err(PassiveError::NonFinite("CoP"));
+        }
+        let s = self.settings.clone();
+        self.nominal_tasks(r);
+        // Measured kinematics.
+        forward_kinematics_acceleration(&self.model, &mut self.data, m.q, m.v, &self.zero);
+        let c = center_of_mass(&self.model, &mut self.data).0;
+        let cv = center_of_mass_velocity(&self.model, &mut self.data).0;
+        // DCM feedback (2.18), with ω from the reference CoM height (2.17).
+        let g = exo_model::model::STANDARD_GRAVITY;
+        let omega = (g / r.com[2].max(0.1)).sqrt();
+        let xi = [c[0] + cv[0] / omega, c[1] + cv[1] / omega];
+        let mut p_d = [0.0; 2];
+        let mut cdd_d = [0.0; 2];
+        for i in 0..2 {
+            let e = r.dcm[i] - xi[i];
+            self.integral[i] = (self.integral[i] + e * s.dt).clamp(-s.dcm_integral_limit, s.dcm_integral_limit);
+            // ξ̇* − ξ̇ is not estimated here: k_d = 0 by default.
+            p_d[i] = r.cop[i] - (1.0 + s.dcm_kp[i] / omega) * e - s.dcm_ki[i] / omega * self.integral[i];
+            // Admittance (2.19): c̈^d = c̈* + A (p − p^d).
+            cdd_d[i] = r.com_acc[i] + s.admittance[i] * (m.cop[i] - p_d[i]);
+        }
+        // Level 0: feet poses (2.38)–(2.40).
+        for (k, &f) in self.feet.iter().enumerate() {
+            let x = frame_placement(&self.model, &self.data, f);
+            let vel = frame_velocity(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
+            let drift = frame_jacobian_drift(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
+            let ep = sub3(self.nominal.feet_pos[k], x.trans.0);
+            let er = log3(&self.nominal.feet_rot[k].mul_mat(&x.rot.transpose()));
+            let nv6 = self.nominal.feet_vel[k];
+            let na6 = self.nominal.feet_acc[k];
+            let cur = [vel.lin.0[0], vel.lin.0[1], vel.lin.0[2], vel.ang.0[0], vel.ang.0[1], vel.ang.0[2]];
+            let d6 = [drift.lin.0[0], drift.lin.0[1], drift.lin.0[2], drift.ang.0[0], drift.ang.0[1], drift.ang.0[2]];
+            let jac = frame_jacobian(&self.model, &mut self.data, f, ReferenceFrame::LocalWorldAligned);
+            for i in 0..6 {
+                let e = if i < 3 { ep[i] } else { er[i - 3] };
+                let target = na6[i] + s.feet_kp * e + s.feet_kd * (nv6[i] - cur[i]);
+                self.b[0][6 * k + i] = target - d6[i];
+                for j in 0..nv {
+                    self.a[0][(6 * k + i) * nv + j] = jac[(i, j)];
+                }
+            }
+        }
+        // Level 2 first (it needs the data of the measured state before
+        // the CoM Jacobian overwrites data.j): back orientation (2.43)–(2.44).
+        {
+            let x = frame_placement(&self.model, &self.data, self.back);
+            let vel = frame_velocity(&self.model, &self.data, self.back, ReferenceFrame::LocalWorldAligned);
+            let drift = frame_jacobian_drift(&self.model, &self.data, self.back, ReferenceFrame::LocalWorldAligned);
+            let er = log3(&self.nominal.back_rot.mul_mat(&x.rot.transpose()));
+            let jac = frame_jacobian(&self.model, &mut self.data, self.back, ReferenceFrame::LocalWorldAligned);
+            for i in 0..3 {
+                let target = self.nominal.back_alpha[i]
+                    + s.back_kp * er[i]
+                    + s.back_kd * (self.nominal.back_omega[i] - vel.ang.0[i]);
+                self.b[2][i] = target - drift.ang.0[i];
+                for j in 0..nv {
+                    self.a[2][i * nv + j] = jac[(3 + i, j)];
+                }
+            }
+        }
+        // Level 1: horizontal CoM acceleration (2.41)–(2.42); the drift
+        // J̇_c v by one dual pass along v.
+        let jc = com_jacobian(&self.model, &mut self.data);
+        for i in 0..2 {
+            for j in 0..nv {
+                self.a[1][i * nv + j] = jc[(i, j)];
+            }
+        }
+        for j in 0..nv {
+            self.qd[j] = Dual64::new(m.q[j], m.v[j]);
+            self.vd[j] = Dual64::from(m.v[j]);
+        }
+        forward_kinematics_velocity(&self.model, &mut self.dual, &self.qd, &self.vd);
+        let cdrift = center_of_mass_velocity(&self.model, &mut self.dual);
+        for (b, (c, d)) in self.b[1].iter_mut().zip(cdd_d.iter().zip(&cdrift.0)) {
+            *b = c - d.eps;
+        }
+        // Level 3: posture (2.45).
+        for i in 0..nv {
+            for j in 0..nv {
+                self.a[3][i * nv + j] = if i == j { 1.0 } else { 0.0 };
+            }
+            self.b[3][i] = r.a[i] + s.posture_kp * (r.q[i] - m.q[i]) + s.posture_kd * (r.v[i] - m.v[i]);
+        }
+        // Bounds on the actuated joints' accelerations.
+        for &j in &self.actuated {
+            self.lower[j] = -s.max_joint_acceleration;
+            self.upper[j] = s.max_joint_acceleration;
+        }
+        let levels = [
+            Level::equalities(&self.a[0], &self.b[0]),
+            Level::equalities(&self.a[1], &self.b[1]),
+            Level::equalities(&self.a[2], &self.b[2]),
+            Level::equalities(&self.a[3], &self.b[3]),
+        ];
+        let problem = StackProblem {
+            n: nv,
+            hard: HardConstraints { lower: &self.lower, upper: &self.upper, ..HardConstraints::default() },
+            levels: &levels,
+        };
+        let status = self.solver.solve(&problem);
+        self.out.status = Some(status);
+        if !matches!(status, SotStatus::Solved | SotStatus::ProximalLimit) {
+            return Err(PassiveError::Solver(status));
+        }
+        let qdd = self.solver.solution();
+        self.out.qdd.copy_from_slice(qdd);
+        for (l, (a, b)) in self.a.iter().zip(&self.b).enumerate() {
+            let rows = b.len();
+            let mut e2 = 0.0;
+            for i in 0..rows {
+                let r: f64 = (0..nv).map(|j| a[i * nv + j] * qdd[j]).sum::<f64>() - b[i];
+                e2 += r * r;
+            }
+            self.out.task_errors[l] = e2.sqrt();
+        }
+        // Joint targets: q̈ₜ integrated twice; then the PD (2.46).
+        if !self.started {
+            for (k, &j) in self.actuated.iter().enumerate() {
+                self.out.q_target[k] = m.q[j];
+                self.out.v_target[k] = m.v[j];
+            }
+            self.started = true;
+        }
+        for (k, &j) in self.actuated.iter().enumerate() {
+            self.out.v_target[k] += qdd[j] * s.dt;
+            self.out.q_target[k] += self.out.v_target[k] * s.dt;
+            let joint = self.model.joints.iter().find(|jt| jt.idx == j).expect("actuated joint");
+            let ff = if s.feedforward { r.tau[k] } else { 0.0 };
+            let tau = ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]);
+            let lim = joint.limits.effort;
+            self.out.tau[k] = tau.clamp(-lim, lim);
+        }
+        self.out.cop_desired = p_d;
+        self.out.com_acc_desired = cdd_d;
+        self.out.com = c;
+        self.out.dcm = xi;
+        Ok(&self.out)
+    }
+
+    /// Feet and back of the nominal trajectory at this instant, by forward
+    /// kinematics of the reference (q*, v*, a*).
+    fn nominal_tasks(&mut self, r: &Reference) {
+        forward_kinematics_acceleration(&self.model, &mut self.data, &r.q, &r.v, &r.a);
+        for (k, &f) in self.feet.iter().enumerate() {
+            let x = frame_placement(&self.model, &self.data, f);
+            let v = frame_velocity(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
+            let a = frame_classical_acceleration(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
+            self.nominal.feet_pos[k] = x.trans.0;
+            self.nominal.feet_rot[k] = x.rot;
+            self.nominal.feet_vel[k] = [v.lin.0[0], v.lin.0[1], v.lin.0[2], v.ang.0[0], v.ang.0[1], v.ang.0[2]];
+            self.nominal.feet_acc[k] = [a.lin.0[0], a.lin.0[1], a.lin.0[2], a.ang.0[0], a.ang.0[1], a.ang.0[2]];
+        }
+        let x = frame_placement(&self.model, &self.data, self.back);
+        let v = frame_velocity(&self.model, &self.data, self.back, ReferenceFrame::LocalWorldAligned);
+        let a = frame_classical_acceleration(&self.model, &self.data, self.back, ReferenceFrame::LocalWorldAligned);
+        self.nominal.back_rot = x.rot;
+        self.nominal.back_omega = v.ang.0;
+        self.nominal.back_alpha = a.ang.0;
+    }
+}
+
+fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// `log₃` of a rotation matrix: the rotation vector (axis × angle), as in
+/// the orientation errors (2.39), (2.44).
+pub fn log3(r: &Mat3<f64>) -> [f64; 3] {
+    let m = &r.0;
+    let cos = ((m[0][0] + m[1][1] + m[2][2] - 1.0) / 2.0).clamp(-1.0, 1.0);
+    let angle = cos.acos();
+    let w = [m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]];
+    // θ / (2 sin θ), with its series near 0.
+    let k = if angle < 1e-6 { 0.5 + angle * angle / 12.0 } else { angle / (2.0 * angle.sin()) };
+    [k * w[0], k * w[1], k * w[2]]
+}

@@ -1,0 +1,132 @@
+//! The passive controller of thesis §2.3: consistency of SoT₁ with the
+//! nominal trajectory, and closed-loop walking on the MuJoCo plant.
+
+use std::path::PathBuf;
+
+use exo_model::artifact::Artifact;
+use exo_model::{BaseKind, Model, parse_urdf};
+use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings, log3};
+use exo_run::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+use exo_run::playback::Playback;
+
+fn flatfoot() -> (Artifact, Model) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../generated/flatfoot.bin");
+    let art = Artifact::read(&path).expect("generated/flatfoot.bin");
+    let model = parse_urdf(&art.model_urdf, "flatfoot.bin", BaseKind::Floating).unwrap();
+    (art, model)
+}
+
+fn controller(model: &Model) -> PassiveController {
+    PassiveController::new(model, &["left_sole", "right_sole"], "back_imu", PassiveSettings::default()).unwrap()
+}
+
+#[test]
+fn log3_inverts_the_rotation_vector() {
+    use exo_model::spatial::{Mat3, Vec3};
+    for axis in [[1.0f64, 0.0, 0.0], [0.0, 0.6, 0.8], [0.3, -0.4, 0.866]] {
+        let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+        let a = Vec3([axis[0] / n, axis[1] / n, axis[2] / n]);
+        for angle in [1e-8, 0.1, 1.0, 2.5] {
+            let r = Mat3::axis_angle(&a, angle);
+            let w = log3(&r);
+            for i in 0..3 {
+                assert!((w[i] - angle * a.0[i]).abs() < 1e-9, "{w:?} vs {angle} {a:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
+    // At a collocation point, with the measured state and CoP equal to the
+    // reference, every task of SoT₁ is met by the nominal acceleration a*:
+    // p^d = p*, c̈^d = c̈*, zero feet and back errors.
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art.clone(), 10.0, "flatfoot.bin").unwrap();
+    let mut ctl = controller(&model);
+    let mut r = pb.reference();
+    let mut worst: f64 = 0.0;
+    for (k, seg) in pb.segments().iter().enumerate() {
+        let dom = &art.domains[seg.domain];
+        for kn in art.knots.iter().filter(|kn| kn.domain as usize == seg.domain && !kn.is_midpoint) {
+            pb.sample_segment_into(k, kn.t - dom.t_start, &mut r);
+            ctl.reset();
+            let m = Measured { q: &r.q.clone(), v: &r.v.clone(), cop: r.cop };
+            let out = ctl.tick(&r, &m).unwrap();
+            assert!((out.cop_desired[0] - r.cop[0]).abs() < 1e-9 && (out.cop_desired[1] - r.cop[1]).abs() < 1e-9);
+            let err = out.qdd.iter().zip(&r.a).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+            worst = worst.max(err);
+            assert!(out.task_errors[0] < 1e-6, "segment {k} t {}: feet task error {}", kn.t, out.task_errors[0]);
+        }
+    }
+    assert!(worst < 0.05, "largest |q̈ − a*| {worst}");
+}
+
+/// Ground-truth CoP from the plant's contact forces.
+fn cop(plant: &Plant) -> [f64; 2] {
+    let (mut fz, mut mx, mut my) = (0.0, 0.0, 0.0);
+    for c in plant.ground_contacts() {
+        fz += c.force[2];
+        mx += c.position[0] * c.force[2];
+        my += c.position[1] * c.force[2];
+    }
+    if fz > 1.0 { [mx / fz, my / fz] } else { [0.0, 0.0] }
+}
+
+struct Run {
+    fell_at: Option<f64>,
+    max_com_error: f64,
+}
+
+/// Plays `seconds` of the flat-foot walk on the nominal plant, the
+/// controller fed with the simulator's state and CoP (the estimator is
+/// tested on its own).
+fn walk(seconds: f64, settings: PassiveSettings) -> Run {
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let plant_settings = PlantSettings::new(vec![
+        FootSpec::new("left", "left_sole", 0.30, 0.15),
+        FootSpec::new("right", "right_sole", 0.30, 0.15),
+    ]);
+    let mut plant = Plant::new(&model, None, plant_settings, PlantPerturbations::default()).unwrap();
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    plant.reset(&r.q, &r.v).unwrap();
+    let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", settings).unwrap();
+    let dt = ctl.settings().dt;
+    let z0 = r.q[2];
+    let mut run = Run { fell_at: None, max_com_error: 0.0 };
+    for i in 0..(seconds / dt).round() as usize {
+        let t = i as f64 * dt;
+        pb.sample_into(t, &mut r);
+        let (q, v) = (plant.q().to_vec(), plant.v().to_vec());
+        let m = Measured { q: &q, v: &v, cop: cop(&plant) };
+        let tau = ctl.tick(&r, &m).unwrap_or_else(|e| panic!("t = {t}: {e}")).tau.clone();
+        let c = plant.com();
+        run.max_com_error = run.max_com_error.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
+        plant.step(&tau).unwrap();
+        if plant.q()[2] < 0.5 * z0 || plant.non_foot_ground_contact() {
+            run.fell_at = Some(t);
+            break;
+        }
+    }
+    run
+}
+
+#[test]
+fn dcm_feedback_and_admittance_keep_the_com_on_its_reference() {
+    // Through the weight shift of STARTD and the start of STARTS (0.8 s):
+    // with (2.18)-(2.19) the horizontal CoM stays within 2.5 cm of the
+    // reference; without them (k_p = 0, A = 0: SoT1 and the PD alone) it
+    // drifts more than twice as far.
+    let with = walk(0.8, PassiveSettings::default());
+    let without = walk(0.8, PassiveSettings { dcm_kp: [0.0; 2], admittance: [0.0; 2], ..PassiveSettings::default() });
+    assert_eq!(with.fell_at, None);
+    assert!(with.max_com_error < 0.025, "with feedback: CoM error {:.4} m", with.max_com_error);
+    assert!(
+        with.max_com_error * 2.0 < without.max_com_error,
+        "feedback {:.4} m, none {:.4} m",
+        with.max_com_error,
+        without.max_com_error
+    );
+}
