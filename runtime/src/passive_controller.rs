@@ -55,6 +55,11 @@ pub struct PassiveSettings {
     pub pd_kd: f64,
     /// Add the nominal torques τ* of the artifact to the PD (feed-forward).
     pub feedforward: bool,
+    /// Time constant [s] with which the integrated joint targets return to
+    /// the nominal joints (0: no leak, the pure double integration of q̈ₜ,
+    /// which winds up when the PD saturates: the robot then falls within
+    /// 2 s on the flat-foot gait; 5 ms walks it, see docs/passive-controller.md).
+    pub target_leak: f64,
 }
 
 impl Default for PassiveSettings {
@@ -76,6 +81,7 @@ impl Default for PassiveSettings {
             pd_kp: 3000.0,
             pd_kd: 60.0,
             feedforward: true,
+            target_leak: 0.005,
         }
     }
 }
@@ -142,6 +148,9 @@ pub struct PassiveController {
     lower: Vec<f64>,
     upper: Vec<f64>,
     integral: [f64; 2],
+    /// Integrated deviation of the joint targets from the nominal joints.
+    dev_q: Vec<f64>,
+    dev_v: Vec<f64>,
     started: bool,
     out: PassiveOutput,
     /// Nominal feet poses, velocities, accelerations; back orientation.
@@ -197,6 +206,8 @@ impl PassiveController {
             lower: vec![f64::NEG_INFINITY; nv],
             upper: vec![f64::INFINITY; nv],
             integral: [0.0; 2],
+            dev_q: vec![0.0; nu],
+            dev_v: vec![0.0; nu],
             started: false,
             out: PassiveOutput {
                 tau: vec![0.0; nu],
@@ -357,17 +368,22 @@ impl PassiveController {
             }
             self.out.task_errors[l] = e2.sqrt();
         }
-        // Joint targets: q̈ₜ integrated twice; then the PD (2.46).
+        // Joint targets: q̈ₜ integrated twice (as deviations from the
+        // nominal joints, which leak back to them with `target_leak`); then
+        // the PD (2.46).
         if !self.started {
             for (k, &j) in self.actuated.iter().enumerate() {
-                self.out.q_target[k] = m.q[j];
-                self.out.v_target[k] = m.v[j];
+                self.dev_q[k] = m.q[j] - r.q[j];
+                self.dev_v[k] = m.v[j] - r.v[j];
             }
             self.started = true;
         }
+        let keep = if s.target_leak > 0.0 { 1.0 - s.dt / s.target_leak } else { 1.0 };
         for (k, &j) in self.actuated.iter().enumerate() {
-            self.out.v_target[k] += qdd[j] * s.dt;
-            self.out.q_target[k] += self.out.v_target[k] * s.dt;
+            self.dev_v[k] = keep * self.dev_v[k] + (qdd[j] - r.a[j]) * s.dt;
+            self.dev_q[k] = keep * self.dev_q[k] + self.dev_v[k] * s.dt;
+            self.out.q_target[k] = r.q[j] + self.dev_q[k];
+            self.out.v_target[k] = r.v[j] + self.dev_v[k];
             let joint = self.model.joints.iter().find(|jt| jt.idx == j).expect("actuated joint");
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
             let tau = ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]);

@@ -82,13 +82,17 @@ struct Run {
 /// controller fed with the simulator's state and CoP (the estimator is
 /// tested on its own).
 fn walk(seconds: f64, settings: PassiveSettings) -> Run {
+    walk_perturbed(seconds, settings, PlantPerturbations::default())
+}
+
+fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantPerturbations) -> Run {
     let (art, model) = flatfoot();
     let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
     let plant_settings = PlantSettings::new(vec![
         FootSpec::new("left", "left_sole", 0.30, 0.15),
         FootSpec::new("right", "right_sole", 0.30, 0.15),
     ]);
-    let mut plant = Plant::new(&model, None, plant_settings, PlantPerturbations::default()).unwrap();
+    let mut plant = Plant::new(&model, None, plant_settings, perturbations).unwrap();
     let mut r = pb.reference();
     pb.sample_into(0.0, &mut r);
     plant.reset(&r.q, &r.v).unwrap();
@@ -114,19 +118,27 @@ fn walk(seconds: f64, settings: PassiveSettings) -> Run {
 }
 
 #[test]
-fn dcm_feedback_and_admittance_keep_the_com_on_its_reference() {
-    // Through the weight shift of STARTD and the start of STARTS (0.8 s):
-    // with (2.18)-(2.19) the horizontal CoM stays within 2.5 cm of the
-    // reference; without them (k_p = 0, A = 0: SoT1 and the PD alone) it
-    // drifts more than twice as far.
-    let with = walk(0.8, PassiveSettings::default());
-    let without = walk(0.8, PassiveSettings { dcm_kp: [0.0; 2], admittance: [0.0; 2], ..PassiveSettings::default() });
-    assert_eq!(with.fell_at, None);
-    assert!(with.max_com_error < 0.025, "with feedback: CoM error {:.4} m", with.max_com_error);
-    assert!(
-        with.max_com_error * 2.0 < without.max_com_error,
-        "feedback {:.4} m, none {:.4} m",
-        with.max_com_error,
-        without.max_com_error
-    );
+fn walks_ten_seconds_of_the_flatfoot_gait() {
+    // STARTD, STARTS, 7 steps of CS and its mirror, STOPS, STOPD: 9.5 s.
+    let run = walk(10.0, PassiveSettings::default());
+    assert_eq!(run.fell_at, None, "fell; CoM error {:.3} m", run.max_com_error);
+    assert!(run.max_com_error < 0.03, "CoM error {:.4} m", run.max_com_error);
+}
+
+#[test]
+fn walks_with_the_mass_off_by_ten_percent() {
+    for scale in [0.9, 1.1] {
+        let p = PlantPerturbations::from_toml_str(&format!("[patient]\nmass_scale = {scale}\n"), "test").unwrap();
+        let run = walk_perturbed(10.0, PassiveSettings::default(), p);
+        assert_eq!(run.fell_at, None, "mass × {scale}: fell; CoM error {:.3} m", run.max_com_error);
+        assert!(run.max_com_error < 0.05, "mass × {scale}: CoM error {:.4} m", run.max_com_error);
+    }
+}
+
+#[test]
+fn without_the_target_leak_the_integrated_targets_wind_up_and_it_falls() {
+    // The pure double integration of q̈ₜ (thesis Figure 2.8) with these
+    // gains: the PD saturates after lift-off and the targets run away.
+    let run = walk(3.0, PassiveSettings { target_leak: 0.0, ..PassiveSettings::default() });
+    assert!(run.fell_at.is_some(), "CoM error {:.3} m", run.max_com_error);
 }
