@@ -10,4 +10,5 @@ pub mod passive_controller;
 pub mod plant;
 pub mod playback;
 pub mod qp;
+pub mod run_log;
 pub mod stack_of_tasks;
