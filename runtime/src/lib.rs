@@ -8,6 +8,7 @@ pub mod lip;
 pub mod optimal_planning;
 pub mod passive_controller;
 pub mod plant;
+pub mod play;
 pub mod playback;
 pub mod qp;
 pub mod run_log;

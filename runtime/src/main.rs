@@ -29,6 +29,30 @@ enum Command {
     Play {
         /// Trajectory artifact written by `exo-opt generate`.
         artifact: std::path::PathBuf,
+        /// Walk duration [s]: the start and stop domains once, and the
+        /// largest odd number of copies of the cyclic domain that fits.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// The model simulated (URDF); the artifact must have been solved for
+        /// it. Default: the model embedded in the artifact.
+        #[arg(long)]
+        model: Option<std::path::PathBuf>,
+        /// Plant perturbations (TOML, docs/plant.md); off by default.
+        #[arg(long)]
+        perturb: Option<std::path::PathBuf>,
+        /// A perturbation as a TOML dotted key, over --perturb (repeatable),
+        /// e.g. `--set patient.mass_scale=1.1`.
+        #[arg(long = "set")]
+        set: Vec<String>,
+        /// MCAP log of the run (docs/run-log.md).
+        #[arg(long)]
+        log: Option<std::path::PathBuf>,
+        /// PNG plots of reference against measured CoM, CoP and DCM.
+        #[arg(long)]
+        plots: Option<std::path::PathBuf>,
+        /// One JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Feasible final times and velocities along the nominal CoM trajectory
     /// (thesis §4.2.1, Figures 4.4/4.5): CSV and PNG.
@@ -137,9 +161,63 @@ enum ProfileArg {
     Both,
 }
 
-fn not_implemented(what: &str, issue: u32) -> ExitCode {
-    eprintln!("exo-run: `{what}` is not implemented yet (tracked in issue #{issue})");
-    ExitCode::from(2)
+/// `exo-run play`: `Ok(true)` when the walk completed without a fall.
+#[allow(clippy::too_many_arguments)] // one per command-line option
+fn play_command(
+    path: &std::path::Path,
+    duration: f64,
+    model: Option<&std::path::Path>,
+    perturb: Option<&std::path::Path>,
+    set: &[String],
+    log: Option<std::path::PathBuf>,
+    plots: Option<std::path::PathBuf>,
+    json: bool,
+) -> anyhow::Result<bool> {
+    use anyhow::Context;
+    let model_text = match model {
+        Some(p) => Some(std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?),
+        None => None,
+    };
+    let origin = path.display().to_string();
+    let art = exo_run::play::read_artifact(path, model_text.as_deref())?;
+    let urdf = model_text.as_deref().unwrap_or(&art.model_urdf);
+    let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
+    let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
+    let perturbations = exo_run::plant::PlantPerturbations::load(perturb, set)?;
+    let settings = exo_run::play::PlaySettings {
+        duration,
+        perturbations,
+        log: log.clone(),
+        plots: plots.clone(),
+        ..Default::default()
+    };
+    let s = exo_run::play::play(art, &origin, &model, &settings)?;
+    if json {
+        println!("{}", serde_json::to_string(&s)?);
+    } else {
+        match s.fell_at_s {
+            Some(t) => println!("FELL at {t:.3} s"),
+            None if s.stopped.is_some() => println!("STOPPED: {}", s.stopped.as_deref().unwrap_or("")),
+            None => println!("walked {:.3} s without falling", s.duration_s),
+        }
+        println!(
+            "distance {:.3} m, {} steps, max CoM error {:.3} m, max CoP excursion {:.4} m, tick mean {:.1} us p99 {:.1} us max {:.1} us",
+            s.distance_m,
+            s.steps,
+            s.max_com_error_m,
+            s.max_cop_excursion_m,
+            s.tick_us.mean,
+            s.tick_us.p99,
+            s.tick_us.max
+        );
+        if let Some(l) = &log {
+            println!("wrote {}", l.display());
+        }
+        if let Some(p) = &plots {
+            println!("wrote plots in {}", p.display());
+        }
+    }
+    Ok(!s.fell && s.stopped.is_none())
 }
 
 fn report(result: anyhow::Result<()>) -> ExitCode {
@@ -540,7 +618,16 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Play { .. } => not_implemented("play", 4),
+        Command::Play { artifact, duration, model, perturb, set, log, plots, json } => {
+            match play_command(&artifact, duration, model.as_deref(), perturb.as_deref(), &set, log, plots, json) {
+                Ok(true) => ExitCode::SUCCESS,
+                Ok(false) => ExitCode::from(3),
+                Err(e) => {
+                    eprintln!("exo-run: error: {e:#}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Command::FeasibleSet { out, samples, grid, nodes, continuous } => {
             report(feasible_set(&out, samples, grid, nodes, continuous))
         }

@@ -1,0 +1,318 @@
+//! `exo-run play`: a gait artifact walked in closed loop on the simulated
+//! plant at 1 kHz — playback (§2.1.1, (2.12e)), estimator on the robot's
+//! sensors, passive controller (§2.3) — judged on the simulator's ground
+//! truth, with an optional MCAP log and PNG plots.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use exo_model::Model;
+use exo_model::artifact::Artifact;
+
+use crate::estimator::{Estimator, EstimatorSettings};
+use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
+use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+use crate::playback::Playback;
+use crate::run_log::{
+    BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, TickRecord,
+    plots::write_balance_plots,
+};
+
+/// What to play and how.
+#[derive(Clone, Debug)]
+pub struct PlaySettings {
+    /// Requested walk duration [s] (the walk is the longest that fits, see
+    /// [`Playback::new`]).
+    pub duration: f64,
+    pub controller: PassiveSettings,
+    pub perturbations: PlantPerturbations,
+    /// MCAP log file.
+    pub log: Option<PathBuf>,
+    /// Directory of the PNG plots.
+    pub plots: Option<PathBuf>,
+}
+
+impl Default for PlaySettings {
+    fn default() -> Self {
+        PlaySettings {
+            duration: 10.0,
+            controller: PassiveSettings::default(),
+            perturbations: PlantPerturbations::default(),
+            log: None,
+            plots: None,
+        }
+    }
+}
+
+/// Tick-time statistics [µs] of estimator + controller.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct TickStats {
+    pub mean: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+/// The outcome of a run, judged on the simulator's ground truth.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PlaySummary {
+    /// Base height below half its initial value, or a non-foot body on the ground.
+    pub fell: bool,
+    /// When it fell [s].
+    pub fell_at_s: Option<f64>,
+    /// Simulated time [s].
+    pub duration_s: f64,
+    /// Single-support segments completed.
+    pub steps: usize,
+    /// Base displacement along x [m].
+    pub distance_m: f64,
+    /// Largest horizontal distance between the CoM and its reference [m].
+    pub max_com_error_m: f64,
+    /// Largest distance of the measured CoP outside the support polygon [m].
+    pub max_cop_excursion_m: f64,
+    pub tick_us: TickStats,
+    /// Why the run stopped early, if it did for another reason than a fall.
+    pub stopped: Option<String>,
+}
+
+/// Errors before the run can start.
+#[derive(Debug, thiserror::Error)]
+pub enum PlayError {
+    #[error("{0}")]
+    Setup(String),
+}
+
+/// The feet of the problem the artifact was solved from (`[feet.*]`:
+/// frame, length, width), in contact-frame order.
+fn feet_of(artifact: &Artifact, origin: &str) -> Result<Vec<FootSpec>, PlayError> {
+    let bad = |m: String| PlayError::Setup(format!("{origin}: embedded problem: {m}"));
+    let table: toml::Table = toml::from_str(&artifact.problem_toml).map_err(|e| bad(e.to_string()))?;
+    let feet = table.get("feet").and_then(|f| f.as_table()).ok_or_else(|| bad("no [feet] table".into()))?;
+    let mut out = Vec::new();
+    for frame in &artifact.contact_frames {
+        let (name, spec) = feet
+            .iter()
+            .find(|(_, v)| v.get("frame").and_then(|f| f.as_str()) == Some(frame.as_str()))
+            .ok_or_else(|| bad(format!("no foot with frame `{frame}`")))?;
+        let num = |k: &str| {
+            spec.get(k)
+                .and_then(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
+                .ok_or_else(|| bad(format!("feet.{name}.{k} missing")))
+        };
+        out.push(FootSpec::new(name, frame, num("length")?, num("width")?));
+    }
+    Ok(out)
+}
+
+/// Distance of `p` outside the convex polygon `poly` (counter-clockwise), 0 inside.
+fn outside(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    let n = poly.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mut inside = true;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + 1) % n]);
+        if (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) < 0.0 {
+            inside = false;
+        }
+    }
+    if inside {
+        return 0.0;
+    }
+    (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+            let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy).max(1e-18)).clamp(0.0, 1.0);
+            ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Walks `artifact` (for `model`, which it must have been solved for) in
+/// closed loop. `origin` names the artifact in messages.
+pub fn play(
+    artifact: Artifact,
+    origin: &str,
+    model: &Model,
+    settings: &PlaySettings,
+) -> Result<PlaySummary, PlayError> {
+    let setup = |e: String| PlayError::Setup(e);
+    let feet = feet_of(&artifact, origin)?;
+    let pb = Playback::new(artifact, settings.duration, origin).map_err(|e| setup(e.to_string()))?;
+    let art = pb.artifact();
+    let plant_settings = PlantSettings::new(feet.clone());
+    let mut plant = Plant::new(model, None, plant_settings.clone(), settings.perturbations.clone())
+        .map_err(|e| setup(format!("plant: {e}")))?;
+    let mut estimator = Estimator::new(model, EstimatorSettings::from_plant(&plant_settings))
+        .map_err(|e| setup(format!("estimator: {e}")))?;
+    let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+    let mut ctl = PassiveController::new(model, &frames, &plant_settings.imu_frame, settings.controller.clone())
+        .map_err(|e| setup(format!("controller: {e}")))?;
+    let dt = ctl.settings().dt;
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    plant.reset(&r.q, &r.v).map_err(|e| setup(format!("plant: {e}")))?;
+    let actuated: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+    let mut log = match &settings.log {
+        Some(path) => Some(
+            RunLog::create(
+                path,
+                &RunLogConfig {
+                    joint_names: model.actuated_names(),
+                    foot_names: feet.iter().map(|f| f.name.clone()).collect(),
+                    sot_levels: vec!["feet".into(), "com".into(), "back".into(), "posture".into()],
+                    metadata: [("artifact".to_owned(), origin.to_owned())].into_iter().collect(),
+                },
+            )
+            .map_err(|e| setup(e.to_string()))?,
+        ),
+        None => None,
+    };
+    let z0 = r.q[2];
+    let x0 = plant.q()[0];
+    let ticks = (pb.duration() / dt).round() as usize;
+    let mut times = Vec::with_capacity(ticks);
+    let mut s = PlaySummary {
+        fell: false,
+        fell_at_s: None,
+        duration_s: 0.0,
+        steps: 0,
+        distance_m: 0.0,
+        max_com_error_m: 0.0,
+        max_cop_excursion_m: 0.0,
+        tick_us: TickStats::default(),
+        stopped: None,
+    };
+    let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
+    let mut q_joints = vec![0.0; actuated.len()];
+    let mut series = BalanceSeries::default();
+    for i in 0..ticks {
+        let t = i as f64 * dt;
+        pb.sample_into(t, &mut r);
+        let support_frame = &art.contact_frames[r.contacts[0]];
+        let support = feet.iter().position(|f| &f.frame == support_frame).unwrap_or(0);
+        let start = Instant::now();
+        let est = match estimator.update(plant.sensors(), support) {
+            Ok(e) => e,
+            Err(e) => {
+                s.stopped = Some(format!("t = {t:.3} s: estimator: {e}"));
+                break;
+            }
+        };
+        let cop = est.cop.map_or(r.cop, |c| [c[0], c[1]]);
+        let out = match ctl.tick(&r, &Measured { q: &est.q, v: &est.v, cop }) {
+            Ok(o) => o,
+            Err(e) => {
+                s.stopped = Some(format!("t = {t:.3} s: controller: {e}"));
+                break;
+            }
+        };
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        let tau = out.tau.clone();
+        // Judge on the ground truth.
+        let c = plant.com();
+        s.max_com_error_m = s.max_com_error_m.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
+        let contacts = plant.ground_contacts();
+        let fz: f64 = contacts.iter().map(|c| c.force[2]).sum();
+        if fz > 1.0 {
+            let p = [
+                contacts.iter().map(|c| c.position[0] * c.force[2]).sum::<f64>() / fz,
+                contacts.iter().map(|c| c.position[1] * c.force[2]).sum::<f64>() / fz,
+            ];
+            s.max_cop_excursion_m = s.max_cop_excursion_m.max(outside(&polygons[r.segment], p));
+        }
+        let reference =
+            BalanceRecord { com: r.com, com_velocity: r.com_vel, dcm: r.dcm, cop: [r.cop[0], r.cop[1], 0.0] };
+        let measured = BalanceRecord {
+            com: est.com,
+            com_velocity: est.com_velocity,
+            dcm: est.dcm,
+            cop: est.cop.unwrap_or([f64::NAN; 3]),
+        };
+        if settings.plots.is_some() {
+            series.push(t, &reference, &measured);
+        }
+        if let Some(log) = log.as_mut() {
+            for (k, &j) in actuated.iter().enumerate() {
+                q_joints[k] = est.q[j];
+            }
+            let forces = plant.foot_contact_forces();
+            let foot_records: Vec<FootContactRecord> = est
+                .feet
+                .iter()
+                .zip(&forces)
+                .map(|(f, force)| FootContactRecord {
+                    in_contact: f.loaded,
+                    force: *force,
+                    cop: f.cop.unwrap_or([f64::NAN; 3]),
+                })
+                .collect();
+            let record = TickRecord {
+                time_ns: (t * 1e9).round() as u64,
+                reference,
+                measured,
+                q: &q_joints,
+                joint_targets: &out.q_target,
+                tau: &out.tau,
+                contacts: &foot_records,
+                task_errors: &out.task_errors,
+                estimator: EstimatorRecord {
+                    base_position: [est.q[0], est.q[1], est.q[2]],
+                    base_rpy: [est.q[3], est.q[4], est.q[5]],
+                    base_linear_velocity: [est.v[0], est.v[1], est.v[2]],
+                    base_angular_velocity: est.base_angular_velocity,
+                    support_foot: support,
+                    omega: est.omega,
+                },
+                tick_duration_us: *times.last().unwrap_or(&0.0),
+            };
+            if let Err(e) = log.tick(&record) {
+                s.stopped = Some(e.to_string());
+                break;
+            }
+        }
+        if let Err(e) = plant.step(&tau) {
+            s.stopped = Some(format!("t = {t:.3} s: plant: {e}"));
+            break;
+        }
+        s.duration_s = t + dt;
+        if plant.q()[2] < 0.5 * z0 || plant.non_foot_ground_contact() {
+            s.fell = true;
+            s.fell_at_s = Some(t + dt);
+            break;
+        }
+    }
+    // Steps: single-support segments ended before the run did.
+    s.steps = pb
+        .segments()
+        .iter()
+        .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
+        .count();
+    s.distance_m = plant.q()[0] - x0;
+    if !times.is_empty() {
+        let mut sorted = times.clone();
+        sorted.sort_by(f64::total_cmp);
+        s.tick_us = TickStats {
+            mean: times.iter().sum::<f64>() / times.len() as f64,
+            p99: sorted[((sorted.len() as f64 * 0.99) as usize).min(sorted.len() - 1)],
+            max: sorted[sorted.len() - 1],
+        };
+    }
+    if let Some(log) = log {
+        log.finish().map_err(|e| setup(e.to_string()))?;
+    }
+    if let Some(dir) = &settings.plots {
+        write_balance_plots(&series, dir).map_err(|e| setup(format!("{}: {e}", dir.display())))?;
+    }
+    Ok(s)
+}
+
+/// Reads `path` and checks it was solved for `model_urdf` (when given).
+pub fn read_artifact(path: &Path, model_urdf: Option<&str>) -> Result<Artifact, PlayError> {
+    let art = match model_urdf {
+        Some(text) => Artifact::read_for_model(path, text.as_bytes()),
+        None => Artifact::read(path),
+    };
+    art.map_err(|e| PlayError::Setup(e.to_string()))
+}

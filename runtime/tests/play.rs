@@ -1,0 +1,62 @@
+//! `exo-run play` end to end: the committed flat-foot gait walked in closed
+//! loop on the MuJoCo plant with the estimator on the robot's sensors.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn exo_run(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_exo-run")).args(args).current_dir(root()).output().expect("exo-run runs")
+}
+
+#[test]
+fn play_walks_the_flatfoot_gait_and_writes_its_log_and_plots() {
+    let dir = std::env::temp_dir().join(format!("exo-play-{}", std::process::id()));
+    let log = dir.join("run.mcap");
+    let plots = dir.join("plots");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = exo_run(&[
+        "play",
+        "generated/flatfoot.bin",
+        "--json",
+        "--log",
+        log.to_str().unwrap(),
+        "--plots",
+        plots.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON object");
+    assert_eq!(s["fell"], false, "{s}");
+    assert!((s["duration_s"].as_f64().unwrap() - 10.0).abs() < 1e-9, "{s}");
+    // STARTS, 7 steps of CS and its mirror, STOPS.
+    assert_eq!(s["steps"], 9, "{s}");
+    assert!(s["distance_m"].as_f64().unwrap() > 1.0, "{s}");
+    assert!(s["max_com_error_m"].as_f64().unwrap() < 0.1, "{s}");
+    for k in ["mean", "p99", "max"] {
+        assert!(s["tick_us"][k].as_f64().unwrap() > 0.0, "{s}");
+    }
+    let bytes = std::fs::read(&log).unwrap();
+    assert!(bytes.starts_with(b"\x89MCAP0\r\n") && bytes.len() > 100_000, "{} bytes", bytes.len());
+    for png in ["com_time.png", "cop_time.png", "dcm_time.png", "com_cop_dcm_xy.png"] {
+        assert!(std::fs::metadata(plots.join(png)).unwrap().len() > 10_000, "{png}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn play_refuses_an_artifact_of_another_model_and_bad_files() {
+    let out = exo_run(&["play", "generated/flatfoot.bin", "--model", "problems/atalante/atalante_patient_robot.urdf"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("another model") && err.contains("flatfoot.bin"), "{err}");
+    let out = exo_run(&["play", "problems/flatfoot.toml"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("flatfoot.toml"), "{err}");
+    let out = exo_run(&["play", "generated/flatfoot.bin", "--set", "patient.mass_scale=-1"]);
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+}
