@@ -42,6 +42,7 @@ demo: build
 	./target/release/exo-opt check $(OUT)/flatfoot.bin
 	./target/release/exo-opt export $(OUT)/flatfoot.bin --csv $(OUT)/flatfoot-csv
 	./target/release/exo-opt plot $(OUT)/flatfoot.bin -o $(OUT)/flatfoot-plots
+	./target/release/exo-run play generated/flatfoot.bin --log $(OUT)/play.mcap --plots $(OUT)/play-plots
 	./target/release/exo-run op-demo --artifact $(OUT)/flatfoot.bin --out $(OUT)/op-demo
 	./target/release/exo-run feasible-set --out $(OUT)/feasible-set
 	./target/release/exo-run bench op
@@ -57,11 +58,14 @@ test: setup
 	  if [ -e "$$f" ]; then ./target/release/exo-opt check "$$f" || exit 1; fi; \
 	done
 
-## bench: the criterion benchmarks of the rigid-body algorithms.
+## bench: the rigid-body algorithms (criterion), the flat-foot solve, the OP
+## query, the controller tick and the SoT solver.
 bench: build
 	$(CARGO) bench -p exo-model --bench dynamics
 	./target/release/exo-opt bench problems/flatfoot.toml --runs 3
 	./target/release/exo-run bench op
+	./target/release/exo-run bench tick
+	./target/release/exo-run bench sot
 
 clean:
 	$(CARGO) clean

@@ -98,6 +98,21 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCommand {
+    /// Controller tick (estimator + SoT₁ + PD) of `exo-run play` on an
+    /// artifact, over R identical closed-loop walks: per tick index the
+    /// fastest run (the tick's work without OS preemption), then
+    /// mean/p99/max over the ticks; the raw figures too.
+    Tick {
+        /// Trajectory artifact.
+        #[arg(default_value = "generated/flatfoot.bin")]
+        artifact: std::path::PathBuf,
+        /// Repetitions R of the walk.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// One JSON object with mean_us, p99_us, max_us (fastest of R) and the raw figures.
+        #[arg(long)]
+        json: bool,
+    },
     /// Per-tick time of the Optimal Planning query (Algorithm 1).
     ///
     /// Each profile's step (Figures 4.6 and 4.2) is run R times; per tick
@@ -159,6 +174,51 @@ enum ProfileArg {
     Slowdown,
     /// Both.
     Both,
+}
+
+/// `exo-run bench tick`.
+fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Result<()> {
+    let origin = path.display().to_string();
+    let art = exo_run::play::read_artifact(path, None)?;
+    let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
+    let settings = exo_run::play::PlaySettings::default();
+    let mut best: Vec<f64> = Vec::new();
+    let mut raw: Vec<f64> = Vec::new();
+    for run in 0..repeats {
+        let s = exo_run::play::play(art.clone(), &origin, &model, &settings)?;
+        anyhow::ensure!(!s.fell && s.stopped.is_none(), "{origin}: run {} did not complete the walk", run + 1);
+        if best.is_empty() {
+            best = s.tick_times_us.clone();
+        }
+        anyhow::ensure!(best.len() == s.tick_times_us.len(), "runs of different lengths");
+        for (b, &t) in best.iter_mut().zip(&s.tick_times_us) {
+            *b = b.min(t);
+        }
+        raw.extend_from_slice(&s.tick_times_us);
+    }
+    let fast = exo_run::play::TickStats::of(&best);
+    let all = exo_run::play::TickStats::of(&raw);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "ticks": best.len(), "repeats": repeats,
+                "mean_us": fast.mean, "p99_us": fast.p99, "max_us": fast.max,
+                "raw": { "mean_us": all.mean, "p99_us": all.p99, "max_us": all.max },
+            })
+        );
+    } else {
+        println!("controller tick (estimator + SoT1 + PD) over {} ticks of {origin}, {repeats} walks:", best.len());
+        println!(
+            "  per tick index, fastest of the {repeats} walks: mean {:7.1} us   p99 {:7.1} us   max {:7.1} us",
+            fast.mean, fast.p99, fast.max
+        );
+        println!(
+            "  raw, every tick as it ran (includes OS preemption): mean {:7.1} us   p99 {:7.1} us   max {:7.1} us",
+            all.mean, all.p99, all.max
+        );
+    }
+    Ok(())
 }
 
 /// `exo-run play`: `Ok(true)` when the walk completed without a fall.
@@ -634,6 +694,9 @@ fn main() -> ExitCode {
         Command::OpDemo { out, artifact, profile, nodes } => report(demo(&out, artifact.as_deref(), profile, nodes)),
         Command::Bench { what: BenchCommand::Op { json, repeats, stress, nodes, artifact, ticks_csv } } => {
             report(bench_op(json, repeats, stress, nodes, artifact.as_deref(), ticks_csv.as_deref()))
+        }
+        Command::Bench { what: BenchCommand::Tick { artifact, repeats, json } } => {
+            report(bench_tick(&artifact, repeats.max(1), json))
         }
         Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed } } => {
             report(bench_sot(json, stacks, repeats, seed))

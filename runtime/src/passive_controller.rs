@@ -66,11 +66,11 @@ impl Default for PassiveSettings {
     fn default() -> Self {
         PassiveSettings {
             dt: 1e-3,
-            dcm_kp: [2.0, 2.0],
+            dcm_kp: [3.0, 3.0],
             dcm_ki: [0.0, 0.0],
             dcm_kd: [0.0, 0.0],
             dcm_integral_limit: 0.1,
-            admittance: [15.0, 15.0],
+            admittance: [30.0, 30.0],
             feet_kp: 400.0,
             feet_kd: 40.0,
             back_kp: 100.0,
@@ -78,8 +78,8 @@ impl Default for PassiveSettings {
             posture_kp: 100.0,
             posture_kd: 20.0,
             max_joint_acceleration: 200.0,
-            pd_kp: 3000.0,
-            pd_kd: 60.0,
+            pd_kp: 5000.0,
+            pd_kd: 100.0,
             feedforward: true,
             target_leak: 0.005,
         }

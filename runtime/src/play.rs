@@ -52,6 +52,22 @@ pub struct TickStats {
     pub max: f64,
 }
 
+impl TickStats {
+    /// Mean, 99th percentile and maximum of `times` (zeros when empty).
+    pub fn of(times: &[f64]) -> TickStats {
+        if times.is_empty() {
+            return TickStats::default();
+        }
+        let mut sorted = times.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        TickStats {
+            mean: times.iter().sum::<f64>() / times.len() as f64,
+            p99: sorted[((sorted.len() as f64 * 0.99) as usize).min(sorted.len() - 1)],
+            max: sorted[sorted.len() - 1],
+        }
+    }
+}
+
 /// The outcome of a run, judged on the simulator's ground truth.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct PlaySummary {
@@ -72,6 +88,9 @@ pub struct PlaySummary {
     pub tick_us: TickStats,
     /// Why the run stopped early, if it did for another reason than a fall.
     pub stopped: Option<String>,
+    /// Duration of every tick [µs] (estimator + controller), for `bench tick`.
+    #[serde(skip)]
+    pub tick_times_us: Vec<f64>,
 }
 
 /// Errors before the run can start.
@@ -183,6 +202,7 @@ pub fn play(
         max_cop_excursion_m: 0.0,
         tick_us: TickStats::default(),
         stopped: None,
+        tick_times_us: Vec::new(),
     };
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
     let mut q_joints = vec![0.0; actuated.len()];
@@ -290,15 +310,8 @@ pub fn play(
         .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
         .count();
     s.distance_m = plant.q()[0] - x0;
-    if !times.is_empty() {
-        let mut sorted = times.clone();
-        sorted.sort_by(f64::total_cmp);
-        s.tick_us = TickStats {
-            mean: times.iter().sum::<f64>() / times.len() as f64,
-            p99: sorted[((sorted.len() as f64 * 0.99) as usize).min(sorted.len() - 1)],
-            max: sorted[sorted.len() - 1],
-        };
-    }
+    s.tick_us = TickStats::of(&times);
+    s.tick_times_us = times;
     if let Some(log) = log {
         log.finish().map_err(|e| setup(e.to_string()))?;
     }

@@ -1,6 +1,8 @@
 //! The passive controller of thesis §2.3: consistency of SoT₁ with the
 //! nominal trajectory, and closed-loop walking on the MuJoCo plant.
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::path::PathBuf;
 
 use exo_model::artifact::Artifact;
@@ -8,6 +10,23 @@ use exo_model::{BaseKind, Model, parse_urdf};
 use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings, log3};
 use exo_run::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use exo_run::playback::Playback;
+
+/// Counts the allocations of the current thread.
+struct Counting;
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.with(|n| n.set(n.get() + 1));
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+#[global_allocator]
+static A: Counting = Counting;
 
 fn flatfoot() -> (Artifact, Model) {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../generated/flatfoot.bin");
@@ -141,4 +160,21 @@ fn without_the_target_leak_the_integrated_targets_wind_up_and_it_falls() {
     // gains: the PD saturates after lift-off and the targets run away.
     let run = walk(3.0, PassiveSettings { target_leak: 0.0, ..PassiveSettings::default() });
     assert!(run.fell_at.is_some(), "CoM error {:.3} m", run.max_com_error);
+}
+
+#[test]
+fn a_tick_allocates_nothing() {
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let mut ctl = controller(&model);
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    let (q, v) = (r.q.clone(), r.v.clone());
+    ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
+    let before = ALLOCS.with(Cell::get);
+    for i in 0..2000 {
+        pb.sample_into(i as f64 * 5e-3, &mut r);
+        ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
+    }
+    assert_eq!(ALLOCS.with(Cell::get) - before, 0);
 }

@@ -35,7 +35,7 @@ fn play_walks_the_flatfoot_gait_and_writes_its_log_and_plots() {
     // STARTS, 7 steps of CS and its mirror, STOPS.
     assert_eq!(s["steps"], 9, "{s}");
     assert!(s["distance_m"].as_f64().unwrap() > 1.0, "{s}");
-    assert!(s["max_com_error_m"].as_f64().unwrap() < 0.1, "{s}");
+    assert!(s["max_com_error_m"].as_f64().unwrap() < 0.05, "{s}");
     for k in ["mean", "p99", "max"] {
         assert!(s["tick_us"][k].as_f64().unwrap() > 0.0, "{s}");
     }
@@ -59,4 +59,18 @@ fn play_refuses_an_artifact_of_another_model_and_bad_files() {
     assert!(err.contains("flatfoot.toml"), "{err}");
     let out = exo_run(&["play", "generated/flatfoot.bin", "--set", "patient.mass_scale=-1"]);
     assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn play_walks_with_the_patient_mass_off_by_ten_percent() {
+    for scale in ["0.9", "1.1"] {
+        let set = format!("patient.mass_scale={scale}");
+        let out = exo_run(&["play", "generated/flatfoot.bin", "--json", "--set", &set]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "mass × {scale}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+        let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        assert_eq!(s["fell"], false, "mass × {scale}: {s}");
+        assert_eq!(s["steps"], 9, "mass × {scale}: {s}");
+        assert!(s["max_com_error_m"].as_f64().unwrap() < 0.05, "mass × {scale}: {s}");
+    }
 }
