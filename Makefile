@@ -32,8 +32,9 @@ build: setup
 	$(CARGO) build --release --workspace --bins
 
 ## demo: build the patient-tailored model and describe it; generate the
-## flat-foot gait from scratch (about 4 minutes), check it, export and plot
-## it; then the Optimal Planning demonstration (thesis Figures 4.2, 4.6).
+## flat-foot gait from scratch (about 15 s), check it, export and plot it;
+## walk the committed gait in closed loop on the MuJoCo plant (MCAP log and
+## plots); then the Optimal Planning demonstration (thesis Figures 4.2, 4.6).
 demo: build
 	mkdir -p $(OUT)/model
 	./target/release/exo-opt model problems/atalante/patient.toml -o $(OUT)/model
