@@ -2,67 +2,19 @@
 //! contact points and forces): standing still, a support switch, the first second of the
 //! flat-foot gait on one foot, no allocation per update, non-finite inputs.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::path::PathBuf;
 
 use exo_model::artifact::Artifact;
 use exo_model::{
     BaseKind, Data, Model, ReferenceFrame, forward_kinematics, forward_kinematics_velocity, frame_placement,
-    frame_velocity, load_urdf, parse_urdf,
+    frame_velocity, parse_urdf,
 };
 use exo_run::estimator::{Estimate, Estimator, EstimatorError, EstimatorSettings, Footprint, YawSource};
-use exo_run::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+use exo_run::plant::{Plant, PlantPerturbations};
 use exo_run::playback::Playback;
 
-/// Counts the allocations of the current thread (the other tests run in parallel threads).
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|n| n.set(n.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-#[global_allocator]
-static A: Counting = Counting;
-
-fn model() -> Model {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../problems/atalante/atalante_patient.urdf");
-    load_urdf(&path, BaseKind::Floating).expect("reference model")
-}
-/// `[feet.*]` of problems/flatfoot.toml.
-fn plant_settings() -> PlantSettings {
-    PlantSettings::new(vec![
-        FootSpec::new("left", "left_sole", 0.30, 0.15),
-        FootSpec::new("right", "right_sole", 0.30, 0.15),
-    ])
-}
-
-/// The standing posture of problems/flatfoot.toml with the soles `gap` above the ground.
-fn standing(model: &Model, gap: f64) -> Vec<f64> {
-    let mut q = model.neutral();
-    for (name, a) in [
-        ("left_hip_sagittal", -0.15),
-        ("left_knee", 0.30),
-        ("left_ankle_sagittal", -0.15),
-        ("right_hip_sagittal", -0.15),
-        ("right_knee", 0.30),
-        ("right_ankle_sagittal", -0.15),
-    ] {
-        q[model.joints[model.joint_id(name).unwrap()].idx] = a;
-    }
-    let mut data = Data::<f64>::new(model);
-    forward_kinematics(model, &mut data, &q);
-    let z = frame_placement(model, &data, model.frame_id("left_sole").unwrap()).trans.0[2];
-    q[2] = -z + gap;
-    q
-}
+mod common;
+use common::{allocations, model, plant_settings, standing};
 
 /// Joint PD on the encoder readings towards `q_ref` (plus a feedforward torque).
 fn pd(p: &Plant, model: &Model, q_ref: &[f64], v_ref: Option<&[f64]>, ff: Option<&[f64]>) -> Vec<f64> {
@@ -305,10 +257,10 @@ fn update_does_not_allocate() {
         let tau = pd(&plant, &model, &q0, None, None);
         plant.step(&tau).unwrap();
         let support = (k / 50) % 2;
-        let before = ALLOCS.with(|n| n.get());
+        let before = allocations();
         let e = est.update(plant.sensors(), support).unwrap();
         std::hint::black_box(e);
-        total += ALLOCS.with(|n| n.get()) - before;
+        total += allocations() - before;
     }
     assert_eq!(total, 0, "allocations in 200 updates");
 }

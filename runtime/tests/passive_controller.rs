@@ -1,39 +1,13 @@
 //! The passive controller of thesis §2.3: consistency of SoT₁ with the
 //! nominal trajectory, and closed-loop walking on the MuJoCo plant.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::path::PathBuf;
-
-use exo_model::artifact::Artifact;
-use exo_model::{BaseKind, Model, parse_urdf};
+use exo_model::Model;
 use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings, log3};
-use exo_run::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+use exo_run::plant::{Plant, PlantPerturbations};
 use exo_run::playback::Playback;
 
-/// Counts the allocations of the current thread.
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|n| n.set(n.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-#[global_allocator]
-static A: Counting = Counting;
-
-fn flatfoot() -> (Artifact, Model) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../generated/flatfoot.bin");
-    let art = Artifact::read(&path).expect("generated/flatfoot.bin");
-    let model = parse_urdf(&art.model_urdf, "flatfoot.bin", BaseKind::Floating).unwrap();
-    (art, model)
-}
+mod common;
+use common::{allocations, flatfoot, plant_settings};
 
 fn controller(model: &Model) -> PassiveController {
     PassiveController::new(model, &["left_sole", "right_sole"], "back_imu", PassiveSettings::default()).unwrap()
@@ -107,10 +81,7 @@ fn walk(seconds: f64, settings: PassiveSettings) -> Run {
 fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantPerturbations) -> Run {
     let (art, model) = flatfoot();
     let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
-    let plant_settings = PlantSettings::new(vec![
-        FootSpec::new("left", "left_sole", 0.30, 0.15),
-        FootSpec::new("right", "right_sole", 0.30, 0.15),
-    ]);
+    let plant_settings = plant_settings();
     let mut plant = Plant::new(&model, None, plant_settings, perturbations).unwrap();
     let mut r = pb.reference();
     pb.sample_into(0.0, &mut r);
@@ -171,10 +142,10 @@ fn a_tick_allocates_nothing() {
     pb.sample_into(0.0, &mut r);
     let (q, v) = (r.q.clone(), r.v.clone());
     ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
-    let before = ALLOCS.with(Cell::get);
+    let before = allocations();
     for i in 0..2000 {
         pb.sample_into(i as f64 * 5e-3, &mut r);
         ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
     }
-    assert_eq!(ALLOCS.with(Cell::get) - before, 0);
+    assert_eq!(allocations() - before, 0);
 }

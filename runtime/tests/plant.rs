@@ -3,10 +3,11 @@
 
 use std::path::PathBuf;
 
-use exo_model::{
-    BaseKind, Data, Model, crba, forward_kinematics, frame_placement, gravity, load_urdf, nonlinear_effects,
-};
+use exo_model::{BaseKind, Data, Model, crba, gravity, load_urdf, nonlinear_effects};
 use exo_run::plant::{FootSpec, Plant, PlantError, PlantPerturbations, PlantSettings, Push, SoleShape};
+
+mod common;
+use common::standing;
 
 fn problems() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../problems/atalante")
@@ -208,26 +209,6 @@ fn free_fall_accelerates_at_g_and_the_imu_feels_nothing() {
     let rpy = s.imu_rpy();
     assert!((rpy[0] - 0.2).abs() < 1e-9 && (rpy[1] + 0.1).abs() < 1e-9);
     assert!(s.foot_forces.iter().flatten().all(|f| *f == 0.0));
-}
-
-/// The standing posture of problems/flatfoot.toml with the soles `gap` above the ground.
-fn standing(model: &Model, gap: f64) -> Vec<f64> {
-    let mut q = model.neutral();
-    for (name, a) in [
-        ("left_hip_sagittal", -0.15),
-        ("left_knee", 0.30),
-        ("left_ankle_sagittal", -0.15),
-        ("right_hip_sagittal", -0.15),
-        ("right_knee", 0.30),
-        ("right_ankle_sagittal", -0.15),
-    ] {
-        q[model.joints[model.joint_id(name).unwrap()].idx] = a;
-    }
-    let mut data = Data::<f64>::new(model);
-    forward_kinematics(model, &mut data, &q);
-    let z = frame_placement(model, &data, model.frame_id("left_sole").unwrap()).trans.0[2];
-    q[2] = -z + gap;
-    q
 }
 
 /// High-gain joint PD on the encoder readings, holding `q_ref`.

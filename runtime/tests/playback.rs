@@ -2,40 +2,15 @@
 //! continuity at every boundary, the mirrored steps standing on the other
 //! foot (forward kinematics of the model), and no allocation per sample.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::path::PathBuf;
-
-use exo_model::artifact::Artifact;
 use exo_model::{Data, forward_kinematics, frame_placement, parse_urdf};
 use exo_run::playback::{Playback, PlaybackError};
 
-/// Counts the allocations of the current thread (the other tests run in
-/// parallel threads).
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.with(|n| n.set(n.get() + 1));
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-}
-#[global_allocator]
-static A: Counting = Counting;
-
-fn flatfoot() -> Artifact {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../generated/flatfoot.bin");
-    Artifact::read(&path).expect("generated/flatfoot.bin")
-}
+mod common;
+use common::{allocations, flatfoot};
 
 #[test]
 fn ten_seconds_of_flatfoot_loop_cs_and_its_mirror() {
-    let art = flatfoot();
+    let art = flatfoot().0;
     let pb = Playback::new(art.clone(), 10.0, "flatfoot.bin").unwrap();
     let names: Vec<(&str, bool)> =
         pb.segments().iter().map(|s| (art.domains[s.domain].name.as_str(), s.mirrored)).collect();
@@ -71,7 +46,7 @@ fn ten_seconds_of_flatfoot_loop_cs_and_its_mirror() {
 
 #[test]
 fn a_mirrored_step_stands_still_on_the_other_foot() {
-    let art = flatfoot();
+    let art = flatfoot().0;
     let model = parse_urdf(&art.model_urdf, "flatfoot.bin", exo_model::BaseKind::Floating).unwrap();
     let pb = Playback::new(art.clone(), 10.0, "flatfoot.bin").unwrap();
     let mut data = Data::new(&model);
@@ -105,33 +80,33 @@ fn a_mirrored_step_stands_still_on_the_other_foot() {
 
 #[test]
 fn sampling_allocates_nothing() {
-    let pb = Playback::new(flatfoot(), 10.0, "flatfoot.bin").unwrap();
+    let pb = Playback::new(flatfoot().0, 10.0, "flatfoot.bin").unwrap();
     let mut r = pb.reference();
     pb.sample_into(0.0, &mut r);
-    let before = ALLOCS.with(Cell::get);
+    let before = allocations();
     let mut sum = 0.0;
     for i in 0..=10_000 {
         pb.sample_into(pb.duration() * i as f64 / 10_000.0, &mut r);
         sum += r.q[0];
     }
-    assert_eq!(ALLOCS.with(Cell::get) - before, 0);
+    assert_eq!(allocations() - before, 0);
     assert!(sum.is_finite());
 }
 
 #[test]
 fn short_durations_and_bad_input() {
     // Less room than one cycle: one copy of CS, the walk is longer than asked.
-    let pb = Playback::new(flatfoot(), 1.0, "flatfoot.bin").unwrap();
+    let pb = Playback::new(flatfoot().0, 1.0, "flatfoot.bin").unwrap();
     assert_eq!(pb.segments().len(), 5);
-    assert!(matches!(Playback::new(flatfoot(), f64::NAN, "x"), Err(PlaybackError::BadDuration(_))));
-    let mut art = flatfoot();
+    assert!(matches!(Playback::new(flatfoot().0, f64::NAN, "x"), Err(PlaybackError::BadDuration(_))));
+    let mut art = flatfoot().0;
     for d in &mut art.domains {
         d.cyclic = false;
     }
     let err = Playback::new(art, 10.0, "flat.bin").unwrap_err();
     assert!(err.to_string().contains("flat.bin") && err.to_string().contains("STARTD"), "{err}");
     // Sampling outside the walk clamps; NaN samples the start.
-    let pb = Playback::new(flatfoot(), 10.0, "flatfoot.bin").unwrap();
+    let pb = Playback::new(flatfoot().0, 10.0, "flatfoot.bin").unwrap();
     let mut r = pb.reference();
     pb.sample_into(f64::NAN, &mut r);
     assert_eq!(r.t, 0.0);

@@ -1,0 +1,114 @@
+//! Shared by the runtime's integration tests: a per-thread allocation
+//! counter, a small deterministic RNG, and the reference model, plant feet
+//! and committed flat-foot gait.
+#![allow(dead_code)] // each test binary uses a part
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::path::PathBuf;
+
+use exo_model::artifact::Artifact;
+use exo_model::{BaseKind, Data, Model, forward_kinematics, frame_placement, load_urdf, parse_urdf};
+use exo_run::plant::{FootSpec, PlantSettings};
+
+/// Counts the allocations of the current thread (tests run in parallel
+/// threads; each counts its own).
+struct CountingAlloc;
+
+thread_local! {
+    static ALLOCS: Cell<usize> = const { Cell::new(0) };
+}
+
+unsafe impl GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
+/// Allocations made so far by the current thread.
+pub fn allocations() -> usize {
+    ALLOCS.with(|c| c.get())
+}
+
+/// Small deterministic RNG (xorshift64*).
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    pub fn int(&mut self, lo: usize, hi: usize) -> usize {
+        lo + (self.next_u64() % (hi - lo + 1) as u64) as usize
+    }
+    pub fn chance(&mut self, p: f64) -> bool {
+        self.unit() < p
+    }
+}
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The reference patient + exoskeleton model.
+pub fn model() -> Model {
+    load_urdf(&root().join("problems/atalante/atalante_patient.urdf"), BaseKind::Floating).expect("reference model")
+}
+
+/// The committed flat-foot gait and the model embedded in it.
+pub fn flatfoot() -> (Artifact, Model) {
+    let art = Artifact::read(root().join("generated/flatfoot.bin")).expect("generated/flatfoot.bin");
+    let model = parse_urdf(&art.model_urdf, "flatfoot.bin", BaseKind::Floating).expect("embedded model");
+    (art, model)
+}
+
+/// The feet of problems/flatfoot.toml (`[feet.*]`) as plant settings.
+pub fn plant_settings() -> PlantSettings {
+    PlantSettings::new(vec![
+        FootSpec::new("left", "left_sole", 0.30, 0.15),
+        FootSpec::new("right", "right_sole", 0.30, 0.15),
+    ])
+}
+
+/// The standing posture of problems/flatfoot.toml with the soles `gap` above the ground.
+pub fn standing(model: &Model, gap: f64) -> Vec<f64> {
+    let mut q = model.neutral();
+    for (name, a) in [
+        ("left_hip_sagittal", -0.15),
+        ("left_knee", 0.30),
+        ("left_ankle_sagittal", -0.15),
+        ("right_hip_sagittal", -0.15),
+        ("right_knee", 0.30),
+        ("right_ankle_sagittal", -0.15),
+    ] {
+        q[model.joints[model.joint_id(name).unwrap()].idx] = a;
+    }
+    let mut data = Data::<f64>::new(model);
+    forward_kinematics(model, &mut data, &q);
+    let z = frame_placement(model, &data, model.frame_id("left_sole").unwrap()).trans.0[2];
+    q[2] = -z + gap;
+    q
+}
