@@ -2,7 +2,6 @@
 //! verdicts, continuous-time feasibility, Theorem 1, Algorithm 1 safety and
 //! optimality, bad input, and allocation-free ticks.
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
@@ -19,7 +18,7 @@ use exo_run::optimal_planning::{
 use exo_run::qp::{DenseQp, GoldfarbIdnani, QpDims, QpSettings, QpStatus};
 
 mod common;
-use common::{Rng, allocations};
+use common::{Rng, allocations, dense_to_csc};
 
 // ---------------------------------------------------------------------------
 // clarabel reference.
@@ -28,26 +27,6 @@ struct Reference {
     status: SolverStatus,
     x: Vec<f64>,
     objective: f64,
-}
-
-fn dense_to_csc(rows: usize, cols: usize, a: &[f64], upper_only: bool) -> CscMatrix<f64> {
-    let mut colptr = vec![0usize];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for c in 0..cols {
-        for r in 0..rows {
-            if upper_only && r > c {
-                continue;
-            }
-            let v = a[r * cols + c];
-            if v != 0.0 {
-                rowval.push(r);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
 
 fn clarabel_solve(qp: &DenseQp<'_>, n: usize, ineq_shift: f64) -> Reference {

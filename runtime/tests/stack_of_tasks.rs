@@ -4,7 +4,6 @@
 
 #![allow(clippy::needless_range_loop)] // dense index arithmetic reads best as loops
 
-use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT, ZeroConeT,
 };
@@ -16,7 +15,7 @@ use exo_run::stack_of_tasks::{
 use std::cell::Cell;
 
 mod common;
-use common::{Rng, allocations};
+use common::{Rng, allocations, dense_to_csc};
 
 // ---------------------------------------------------------------------------
 // Owned stacks.
@@ -174,26 +173,6 @@ fn solve(stack: &Stack, settings: SotSettings) -> (SotStatus, Vec<f64>, Vec<f64>
 // optima imposed (equality residuals fixed, violated inequality rows fixed at
 // their optimal value, satisfied rows kept satisfied), then the minimum-norm
 // point of the final optimal set.
-
-fn dense_to_csc(rows: usize, cols: usize, a: &[f64], upper_only: bool) -> CscMatrix<f64> {
-    let mut colptr = vec![0usize];
-    let mut rowval = Vec::new();
-    let mut nzval = Vec::new();
-    for c in 0..cols {
-        for r in 0..rows {
-            if upper_only && r > c {
-                continue;
-            }
-            let v = a[r * cols + c];
-            if v != 0.0 {
-                rowval.push(r);
-                nzval.push(v);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows, cols, colptr, rowval, nzval)
-}
 
 /// Rows of a clarabel problem over `nz` variables: `a z + s = b`, `s ∈ cone`.
 #[derive(Default)]

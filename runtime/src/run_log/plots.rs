@@ -144,7 +144,7 @@ fn xy_panel(s: &BalanceSeries, idx: &[usize]) -> Panel {
         }
     }
     // Equal scales: the chart area is about 1120 × 740 px.
-    series.push(equal_aspect(&series, 1120.0 / 740.0));
+    series.push(exo_plot::equal_aspect(&series, 1120.0 / 740.0));
     Panel {
         title: "CoM, CoP and DCM in the horizontal plane: reference (dashed) vs measured".into(),
         x_label: "x (m)".into(),
@@ -156,26 +156,6 @@ fn xy_panel(s: &BalanceSeries, idx: &[usize]) -> Panel {
 
 fn darker(c: RGBColor) -> RGBColor {
     RGBColor(c.0 / 2, c.1 / 2, c.2 / 2)
-}
-
-/// An [`Series::Extent`] widening the data box of `series` to the
-/// width/height ratio `ratio`, with a 5 % margin.
-fn equal_aspect(series: &[Series], ratio: f64) -> Series {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for s in series {
-        if let Series::Line { points, .. } = s {
-            for &(x, y) in points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()) {
-                (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
-            }
-        }
-    }
-    if !x0.is_finite() {
-        return Series::Extent { x: (0.0, 1.0), y: (0.0, 1.0) };
-    }
-    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
-    let w = (x1 - x0).max((y1 - y0) * ratio).max(1e-3) * 1.05;
-    let h = w / ratio;
-    Series::Extent { x: (cx - 0.5 * w, cx + 0.5 * w), y: (cy - 0.5 * h, cy + 0.5 * h) }
 }
 
 #[cfg(test)]

@@ -7,6 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::path::PathBuf;
 
+use clarabel::algebra::CscMatrix;
 use exo_model::artifact::Artifact;
 use exo_model::{BaseKind, Data, Model, forward_kinematics, frame_placement, load_urdf, parse_urdf};
 use exo_run::plant::{FootSpec, PlantSettings};
@@ -111,4 +112,26 @@ pub fn standing(model: &Model, gap: f64) -> Vec<f64> {
     let z = frame_placement(model, &data, model.frame_id("left_sole").unwrap()).trans.0[2];
     q[2] = -z + gap;
     q
+}
+
+/// A dense row-major `rows × cols` matrix as clarabel's CSC (the upper
+/// triangle only with `upper_only`, for a QP's Hessian).
+pub fn dense_to_csc(rows: usize, cols: usize, a: &[f64], upper_only: bool) -> CscMatrix<f64> {
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for c in 0..cols {
+        for r in 0..rows {
+            if upper_only && r > c {
+                continue;
+            }
+            let v = a[r * cols + c];
+            if v != 0.0 {
+                rowval.push(r);
+                nzval.push(v);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(rows, cols, colptr, rowval, nzval)
 }
