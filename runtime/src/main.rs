@@ -40,6 +40,10 @@ enum Command {
         /// Plant perturbations (TOML, docs/plant.md); off by default.
         #[arg(long)]
         perturb: Option<std::path::PathBuf>,
+        /// The robot-only URDF (exoskeleton masses), so that the patient
+        /// mass and inertia scaling applies to the patient's share only.
+        #[arg(long)]
+        robot_model: Option<std::path::PathBuf>,
         /// A perturbation as a TOML dotted key, over --perturb (repeatable),
         /// e.g. `--set patient.mass_scale=1.1`.
         #[arg(long = "set")]
@@ -221,19 +225,29 @@ fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Res
     Ok(())
 }
 
+/// The files `exo-run play` reads and writes.
+struct PlayPaths {
+    model: Option<std::path::PathBuf>,
+    perturb: Option<std::path::PathBuf>,
+    robot_model: Option<std::path::PathBuf>,
+    log: Option<std::path::PathBuf>,
+    plots: Option<std::path::PathBuf>,
+}
+
 /// `exo-run play`: `Ok(true)` when the walk completed without a fall.
-#[allow(clippy::too_many_arguments)] // one per command-line option
 fn play_command(
     path: &std::path::Path,
     duration: f64,
-    model: Option<&std::path::Path>,
-    perturb: Option<&std::path::Path>,
+    paths: &PlayPaths,
     set: &[String],
-    log: Option<std::path::PathBuf>,
-    plots: Option<std::path::PathBuf>,
     json: bool,
 ) -> anyhow::Result<bool> {
     use anyhow::Context;
+    let (model, perturb, log, plots) = (paths.model.as_deref(), paths.perturb.as_deref(), &paths.log, &paths.plots);
+    let robot = match &paths.robot_model {
+        Some(p) => Some(exo_model::load_urdf(p, exo_model::BaseKind::Floating)?),
+        None => None,
+    };
     let model_text = match model {
         Some(p) => Some(std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?),
         None => None,
@@ -247,6 +261,7 @@ fn play_command(
     let settings = exo_run::play::PlaySettings {
         duration,
         perturbations,
+        robot,
         log: log.clone(),
         plots: plots.clone(),
         ..Default::default()
@@ -678,8 +693,9 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Play { artifact, duration, model, perturb, set, log, plots, json } => {
-            match play_command(&artifact, duration, model.as_deref(), perturb.as_deref(), &set, log, plots, json) {
+        Command::Play { artifact, duration, model, perturb, robot_model, set, log, plots, json } => {
+            let paths = PlayPaths { model, perturb, robot_model, log, plots };
+            match play_command(&artifact, duration, &paths, &set, json) {
                 Ok(true) => ExitCode::SUCCESS,
                 Ok(false) => ExitCode::from(3),
                 Err(e) => {

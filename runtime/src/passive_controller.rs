@@ -37,6 +37,8 @@ pub struct PassiveSettings {
     pub dcm_kd: [f64; 2],
     /// Bound on `|∫(ξ* − ξ)|` per axis [m s] (anti wind-up).
     pub dcm_integral_limit: f64,
+    /// Cut-off [Hz] of the low-pass on the finite difference of ξ (for k_d).
+    pub dcm_velocity_cutoff: f64,
     /// Admittance gain A of (2.19) per axis [1/s²].
     pub admittance: [f64; 2],
     /// Feet pose tasks (2.38)–(2.40): stiffness and damping.
@@ -50,6 +52,8 @@ pub struct PassiveSettings {
     pub posture_kd: f64,
     /// Bound on the actuated joints' target acceleration [rad/s²].
     pub max_joint_acceleration: f64,
+    /// Horizon [s] over which the position limits are kept (2.29).
+    pub bound_horizon: f64,
     /// PD (2.46) on the actuated joints.
     pub pd_kp: f64,
     pub pd_kd: f64,
@@ -70,6 +74,7 @@ impl Default for PassiveSettings {
             dcm_ki: [0.0, 0.0],
             dcm_kd: [0.0, 0.0],
             dcm_integral_limit: 0.1,
+            dcm_velocity_cutoff: 20.0,
             admittance: [30.0, 30.0],
             feet_kp: 400.0,
             feet_kd: 40.0,
@@ -78,6 +83,7 @@ impl Default for PassiveSettings {
             posture_kp: 100.0,
             posture_kd: 20.0,
             max_joint_acceleration: 200.0,
+            bound_horizon: 0.05,
             pd_kp: 5000.0,
             pd_kd: 100.0,
             feedforward: true,
@@ -148,6 +154,10 @@ pub struct PassiveController {
     lower: Vec<f64>,
     upper: Vec<f64>,
     integral: [f64; 2],
+    xi_prev: [f64; 2],
+    xi_dot: [f64; 2],
+    /// Joint (index in `Model::joints`) of each velocity coordinate.
+    joint_of: Vec<usize>,
     /// Integrated deviation of the joint targets from the nominal joints.
     dev_q: Vec<f64>,
     dev_v: Vec<f64>,
@@ -206,6 +216,15 @@ impl PassiveController {
             lower: vec![f64::NEG_INFINITY; nv],
             upper: vec![f64::INFINITY; nv],
             integral: [0.0; 2],
+            xi_prev: [0.0; 2],
+            xi_dot: [0.0; 2],
+            joint_of: {
+                let mut j = vec![0; nv];
+                for (k, joint) in model.joints.iter().enumerate() {
+                    j[joint.idx] = k;
+                }
+                j
+            },
             dev_q: vec![0.0; nu],
             dev_v: vec![0.0; nu],
             started: false,
@@ -239,6 +258,7 @@ impl PassiveController {
     pub fn reset(&mut self) {
         self.started = false;
         self.integral = [0.0; 2];
+        self.xi_dot = [0.0; 2];
     }
 
     /// One control tick: reference `r` at this instant, measured state `m`.
@@ -265,11 +285,21 @@ impl PassiveController {
         let xi = [c[0] + cv[0] / omega, c[1] + cv[1] / omega];
         let mut p_d = [0.0; 2];
         let mut cdd_d = [0.0; 2];
+        // ξ̇ by a first-order low-pass on the finite difference of ξ; ξ̇* of
+        // the reference from its CoM velocity and acceleration.
+        let alpha = {
+            let rc = 1.0 / (2.0 * std::f64::consts::PI * s.dcm_velocity_cutoff.max(1e-3));
+            s.dt / (rc + s.dt)
+        };
         for i in 0..2 {
             let e = r.dcm[i] - xi[i];
             self.integral[i] = (self.integral[i] + e * s.dt).clamp(-s.dcm_integral_limit, s.dcm_integral_limit);
-            // ξ̇* − ξ̇ is not estimated here: k_d = 0 by default.
-            p_d[i] = r.cop[i] - (1.0 + s.dcm_kp[i] / omega) * e - s.dcm_ki[i] / omega * self.integral[i];
+            let raw = if self.started { (xi[i] - self.xi_prev[i]) / s.dt } else { 0.0 };
+            self.xi_dot[i] += alpha * (raw - self.xi_dot[i]);
+            self.xi_prev[i] = xi[i];
+            let xi_dot_ref = r.com_vel[i] + r.com_acc[i] / omega;
+            p_d[i] = r.cop[i] - (1.0 + s.dcm_kp[i] / omega) * e - s.dcm_ki[i] / omega * self.integral[i]
+                + s.dcm_kd[i] * (xi_dot_ref - self.xi_dot[i]);
             // Admittance (2.19): c̈^d = c̈* + A (p − p^d).
             cdd_d[i] = r.com_acc[i] + s.admittance[i] * (m.cop[i] - p_d[i]);
         }
@@ -336,10 +366,22 @@ impl PassiveController {
             }
             self.b[3][i] = r.a[i] + s.posture_kp * (r.q[i] - m.q[i]) + s.posture_kd * (r.v[i] - m.v[i]);
         }
-        // Bounds on the actuated joints' accelerations.
+        // Joint position, velocity and acceleration limits of the actuated
+        // joints as bounds on q̈ (2.29): the acceleration bound, and the
+        // accelerations that keep the velocity within its limit after one
+        // tick and the position within its range over `bound_horizon`
+        // (q + v h + q̈ h²/2 ≤ q_max). Where the state already violates a
+        // limit and the bounds cross, their middle is imposed, within ±a_max.
+        let h = s.bound_horizon.max(s.dt);
         for &j in &self.actuated {
-            self.lower[j] = -s.max_joint_acceleration;
-            self.upper[j] = s.max_joint_acceleration;
+            let lim = &self.model.joints[self.joint_of[j]].limits;
+            let a = s.max_joint_acceleration;
+            let (q, v) = (m.q[j], m.v[j]);
+            let lo = (-a).max((-lim.velocity - v) / s.dt).max(2.0 * (lim.lower - q - v * h) / (h * h));
+            let hi = a.min((lim.velocity - v) / s.dt).min(2.0 * (lim.upper - q - v * h) / (h * h));
+            let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.5 * (lo + hi), 0.5 * (lo + hi)) };
+            self.lower[j] = lo.clamp(-a, a);
+            self.upper[j] = hi.clamp(-a, a).max(self.lower[j]);
         }
         let levels = [
             Level::equalities(&self.a[0], &self.b[0]),

@@ -26,6 +26,10 @@ pub struct PlaySettings {
     pub duration: f64,
     pub controller: PassiveSettings,
     pub perturbations: PlantPerturbations,
+    /// The robot-only model (exoskeleton masses), so that patient scaling
+    /// applies to the patient's share of each body only (docs/plant.md);
+    /// `None`: whole bodies are scaled.
+    pub robot: Option<Model>,
     /// MCAP log file.
     pub log: Option<PathBuf>,
     /// Directory of the PNG plots.
@@ -38,6 +42,7 @@ impl Default for PlaySettings {
             duration: 10.0,
             controller: PassiveSettings::default(),
             perturbations: PlantPerturbations::default(),
+            robot: None,
             log: None,
             plots: None,
         }
@@ -161,7 +166,7 @@ pub fn play(
     let pb = Playback::new(artifact, settings.duration, origin).map_err(|e| setup(e.to_string()))?;
     let art = pb.artifact();
     let plant_settings = PlantSettings::new(feet.clone());
-    let mut plant = Plant::new(model, None, plant_settings.clone(), settings.perturbations.clone())
+    let mut plant = Plant::new(model, settings.robot.as_ref(), plant_settings.clone(), settings.perturbations.clone())
         .map_err(|e| setup(format!("plant: {e}")))?;
     let mut estimator = Estimator::new(model, EstimatorSettings::from_plant(&plant_settings))
         .map_err(|e| setup(format!("estimator: {e}")))?;

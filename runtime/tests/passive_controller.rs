@@ -95,7 +95,12 @@ fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantP
         pb.sample_into(t, &mut r);
         let (q, v) = (plant.q().to_vec(), plant.v().to_vec());
         let m = Measured { q: &q, v: &v, cop: cop(&plant) };
-        let tau = ctl.tick(&r, &m).unwrap_or_else(|e| panic!("t = {t}: {e}")).tau.clone();
+        // A controller failure ends the run like a fall.
+        let Ok(out) = ctl.tick(&r, &m) else {
+            run.fell_at = Some(t);
+            break;
+        };
+        let tau = out.tau.clone();
         let c = plant.com();
         run.max_com_error = run.max_com_error.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
         plant.step(&tau).unwrap();
@@ -148,4 +153,25 @@ fn a_tick_allocates_nothing() {
         ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
     }
     assert_eq!(allocations() - before, 0);
+}
+
+#[test]
+fn joint_position_and_velocity_limits_bound_the_accelerations() {
+    // A knee 1 mrad from its upper limit and moving towards it at 1 rad/s:
+    // to stay within the range over the 50 ms horizon the SoT must
+    // decelerate it by at least 2 (1e-3 − 0.05) / 0.05² ≈ 39 rad/s², whatever
+    // the posture task asks.
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let mut ctl = controller(&model);
+    let mut r = pb.reference();
+    pb.sample_into(0.2, &mut r);
+    let knee = model.joints.iter().find(|j| j.name == "left_knee").unwrap();
+    let (mut q, mut v) = (r.q.clone(), r.v.clone());
+    q[knee.idx] = knee.limits.upper - 1e-3;
+    v[knee.idx] = 1.0;
+    let h = ctl.settings().bound_horizon;
+    let bound = 2.0 * (1e-3 - 1.0 * h) / (h * h);
+    let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
+    assert!(out.qdd[knee.idx] <= bound + 1e-6, "knee q̈ {} above {bound}", out.qdd[knee.idx]);
 }

@@ -65,12 +65,54 @@ fn play_refuses_an_artifact_of_another_model_and_bad_files() {
 fn play_walks_with_the_patient_mass_off_by_ten_percent() {
     for scale in ["0.9", "1.1"] {
         let set = format!("patient.mass_scale={scale}");
-        let out = exo_run(&["play", "generated/flatfoot.bin", "--json", "--set", &set]);
+        // The patient's share of each body only: the robot-only model gives the exoskeleton's.
+        let out = exo_run(&[
+            "play",
+            "generated/flatfoot.bin",
+            "--json",
+            "--robot-model",
+            "problems/atalante/atalante_patient_robot.urdf",
+            "--set",
+            &set,
+        ]);
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "mass × {scale}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr));
         let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
         assert_eq!(s["fell"], false, "mass × {scale}: {s}");
         assert_eq!(s["steps"], 9, "mass × {scale}: {s}");
         assert!(s["max_com_error_m"].as_f64().unwrap() < 0.05, "mass × {scale}: {s}");
+    }
+}
+
+#[test]
+fn play_walks_through_the_documented_lateral_push() {
+    let out =
+        exo_run(&["play", "generated/flatfoot.bin", "--json", "--perturb", "problems/perturbations/lateral_push.toml"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(s["fell"], false, "{s}");
+    assert_eq!(s["steps"], 9, "{s}");
+}
+
+#[test]
+fn the_lateral_push_is_absorbed_anywhere_in_the_middle_step_and_on_either_side() {
+    use exo_run::plant::PlantPerturbations;
+    use exo_run::play::{PlaySettings, play, read_artifact};
+    let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot.bin", exo_model::BaseKind::Floating).unwrap();
+    for start in [4.6, 5.0, 5.4] {
+        for side in [1.0, -1.0] {
+            let text = format!(
+                "[[push]]\nforce = [0.0, {}, 0.0]\nbody = \"back\"\nstart = {start}\nduration = 0.1\n",
+                100.0 * side
+            );
+            let settings = PlaySettings {
+                perturbations: PlantPerturbations::from_toml_str(&text, "test").unwrap(),
+                ..PlaySettings::default()
+            };
+            let s = play(art.clone(), "flatfoot.bin", &model, &settings).unwrap();
+            assert!(!s.fell && s.stopped.is_none(), "push {side:+} at {start} s: {s:?}");
+        }
     }
 }
