@@ -426,7 +426,7 @@ impl PassiveController {
             self.dev_q[k] = keep * self.dev_q[k] + self.dev_v[k] * s.dt;
             self.out.q_target[k] = r.q[j] + self.dev_q[k];
             self.out.v_target[k] = r.v[j] + self.dev_v[k];
-            let joint = self.model.joints.iter().find(|jt| jt.idx == j).expect("actuated joint");
+            let joint = &self.model.joints[self.joint_of[j]];
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
             let tau = ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]);
             let lim = joint.limits.effort;

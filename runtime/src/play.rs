@@ -238,13 +238,7 @@ pub fn play(
         // Judge on the ground truth.
         let c = plant.com();
         s.max_com_error_m = s.max_com_error_m.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
-        let contacts = plant.ground_contacts();
-        let fz: f64 = contacts.iter().map(|c| c.force[2]).sum();
-        if fz > 1.0 {
-            let p = [
-                contacts.iter().map(|c| c.position[0] * c.force[2]).sum::<f64>() / fz,
-                contacts.iter().map(|c| c.position[1] * c.force[2]).sum::<f64>() / fz,
-            ];
+        if let Some(p) = plant.ground_truth_cop(1.0) {
             s.max_cop_excursion_m = s.max_cop_excursion_m.max(outside(&polygons[r.segment], p));
         }
         let reference =

@@ -55,17 +55,6 @@ fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
     assert!(worst < 0.05, "largest |q̈ − a*| {worst}");
 }
 
-/// Ground-truth CoP from the plant's contact forces.
-fn cop(plant: &Plant) -> [f64; 2] {
-    let (mut fz, mut mx, mut my) = (0.0, 0.0, 0.0);
-    for c in plant.ground_contacts() {
-        fz += c.force[2];
-        mx += c.position[0] * c.force[2];
-        my += c.position[1] * c.force[2];
-    }
-    if fz > 1.0 { [mx / fz, my / fz] } else { [0.0, 0.0] }
-}
-
 struct Run {
     fell_at: Option<f64>,
     max_com_error: f64,
@@ -94,7 +83,7 @@ fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantP
         let t = i as f64 * dt;
         pb.sample_into(t, &mut r);
         let (q, v) = (plant.q().to_vec(), plant.v().to_vec());
-        let m = Measured { q: &q, v: &v, cop: cop(&plant) };
+        let m = Measured { q: &q, v: &v, cop: plant.ground_truth_cop(1.0).unwrap_or([0.0, 0.0]) };
         // A controller failure ends the run like a fall.
         let Ok(out) = ctl.tick(&r, &m) else {
             run.fell_at = Some(t);

@@ -662,12 +662,11 @@ impl<'p> Transcription<'p> {
             let yaw = pb.spec.contact.max_yaw_moment;
             for (k, &foot) in l.points[pm].contacts.iter().enumerate() {
                 let cols0 = ends.map(|p| l.wrench(p, k));
-                let c1: Vec<f64> =
-                    (0..6).map(|i| control.iter().zip(&cols0).map(|(c, &col)| c * x[col + i]).sum()).collect();
-                let mut rows: Vec<([f64; 6], f64, f64)> =
-                    Self::wrench_rows(pb, foot).iter().map(|(coef, _)| (*coef, -INF, 0.0)).collect();
-                rows.push(([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], -yaw, yaw));
-                for (coef, lo, hi) in rows {
+                let c1: [f64; 6] =
+                    std::array::from_fn(|i| control.iter().zip(&cols0).map(|(c, &col)| c * x[col + i]).sum());
+                let rows = Self::wrench_rows(pb, foot).map(|(coef, _)| (coef, -INF, 0.0));
+                let yaw_row = ([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], -yaw, yaw);
+                for (coef, lo, hi) in rows.into_iter().chain(std::iter::once(yaw_row)) {
                     let val: f64 = coef.iter().zip(&c1).map(|(a, b)| a * b).sum();
                     let r = e.row(val, lo, hi, Family::BetweenPoints);
                     if jac {

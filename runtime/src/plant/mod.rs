@@ -605,6 +605,18 @@ impl Plant {
         self.ground_contacts().iter().any(|c| c.foot.is_none())
     }
 
+    /// Ground truth: the CoP (2.9) of all the ground contacts, world x-y;
+    /// `None` below `min_normal_force` [N] of total normal force.
+    pub fn ground_truth_cop(&self, min_normal_force: f64) -> Option<[f64; 2]> {
+        let (mut fz, mut mx, mut my) = (0.0, 0.0, 0.0);
+        for c in self.ground_contacts() {
+            fz += c.force[2];
+            mx += c.position[0] * c.force[2];
+            my += c.position[1] * c.force[2];
+        }
+        (fz > min_normal_force).then(|| [mx / fz, my / fz])
+    }
+
     /// Ground truth: total force of the ground on each foot (world, N).
     pub fn foot_contact_forces(&self) -> Vec<[f64; 3]> {
         let mut out = vec![[0.0; 3]; self.feet.len()];
