@@ -635,3 +635,38 @@ fn reading_a_missing_file_is_an_io_error_naming_it() {
     assert!(matches!(err, ArtifactError::Io { .. }), "{err}");
     assert!(err.to_string().starts_with("/nonexistent/dir/x.exotraj: "), "{err}");
 }
+
+#[test]
+fn sampling_within_a_domain_keeps_its_own_knot_at_its_end() {
+    for transcription in [Transcription::HermiteSimpson, Transcription::Trapezoidal] {
+        let mut art = synthetic(&SyntheticSpec { transcription, ..SyntheticSpec::default() });
+        // Make every domain's first knot differ from the previous domain's
+        // last one in a (as at a support switch), so that taking the wrong
+        // one shows.
+        for i in 1..art.knots.len() {
+            if art.knots[i].domain != art.knots[i - 1].domain {
+                art.knots[i].a[0] += 1.0;
+            }
+        }
+        assert!(art.domains.len() > 1);
+        let (mut a, mut b) =
+            (exo_model::artifact::Sample::for_artifact(&art), exo_model::artifact::Sample::for_artifact(&art));
+        for (d, dom) in art.domains.iter().enumerate() {
+            // Inside the domain: the same as sampling the whole trajectory.
+            for i in 0..=20 {
+                let t = dom.t_start + dom.duration * (0.001 + 0.998 * i as f64 / 20.0);
+                art.sample_domain_into(d, t, &mut a);
+                art.sample_into(t, &mut b);
+                assert_eq!(a, b, "domain {d} at t = {t}");
+            }
+            // At its end: this domain's last knot, not the next one's first.
+            let last = art.knots.iter().rfind(|k| k.domain as usize == d).unwrap();
+            art.sample_domain_into(d, dom.t_start + dom.duration + 1.0, &mut a);
+            assert_eq!(a.domain, d);
+            assert_eq!(
+                (a.a.clone(), a.tau.clone(), a.wrenches.clone()),
+                (last.a.clone(), last.tau.clone(), last.wrenches.clone())
+            );
+        }
+    }
+}

@@ -258,15 +258,8 @@ impl Playback {
         let seg = self.segments[k];
         let dom = &self.artifact.domains[seg.domain];
         let local = local.clamp(0.0, seg.duration);
-        // Inside the domain, away from the neighbour's knots at the ends.
-        let t_art = (dom.t_start + local).clamp(dom.t_start, dom.t_start + dom.duration);
         let s = &mut out.sample;
-        self.artifact.sample_into(t_art, s);
-        if s.domain != seg.domain {
-            // At the domain's own end the artifact gives the next domain's
-            // first knot (same state by continuity); keep this domain's.
-            self.artifact.sample_into(t_art - 1e-12 * dom.duration.max(1.0), s);
-        }
+        self.artifact.sample_domain_into(seg.domain, dom.t_start + local, s);
         out.t = seg.start + local;
         out.segment = k;
         out.domain = seg.domain;

@@ -122,7 +122,6 @@ impl Artifact {
         let knots = &self.knots;
         let (first, last) = (&knots[0], &knots[knots.len() - 1]);
         let t = if t.is_nan() { first.t } else { t.clamp(first.t, last.t) };
-        let hs = self.header.transcription == Transcription::HermiteSimpson;
         if t >= last.t {
             copy_knot(last, t, out);
             return;
@@ -134,6 +133,33 @@ impl Artifact {
         if knots[k].is_midpoint {
             k -= 1;
         }
+        self.interpolate_from(k, t, out);
+    }
+
+    /// [`Artifact::sample_into`] within domain `d`: `t` is clamped into the
+    /// domain, and at its end the domain's own last knot is taken (not the
+    /// next domain's first one, which shares its time, q and v but not a,
+    /// τ or the wrenches). For players that loop a domain.
+    pub fn sample_domain_into(&self, d: usize, t: f64, out: &mut Sample) {
+        let knots = &self.knots;
+        let dom = &self.domains[d];
+        let t = if t.is_nan() { dom.t_start } else { t.clamp(dom.t_start, dom.t_start + dom.duration) };
+        let end = knots.partition_point(|k| (k.domain as usize) <= d) - 1;
+        if t >= knots[end].t {
+            copy_knot(&knots[end], t, out);
+            return;
+        }
+        let mut k = knots.partition_point(|k| (k.domain as usize) < d || (k.domain as usize == d && k.t <= t)) - 1;
+        if knots[k].is_midpoint {
+            k -= 1;
+        }
+        self.interpolate_from(k, t, out);
+    }
+
+    /// The interpolation on the interval starting at mesh knot `k`, at `t`.
+    fn interpolate_from(&self, k: usize, t: f64, out: &mut Sample) {
+        let knots = &self.knots;
+        let hs = self.header.transcription == Transcription::HermiteSimpson;
         let k0 = &knots[k];
         let (kc, k1) = if hs { (&knots[k + 1], &knots[k + 2]) } else { (k0, &knots[k + 1]) };
         let h = k1.t - k0.t;
