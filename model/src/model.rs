@@ -180,6 +180,20 @@ impl Model {
     pub fn frame_id(&self, name: &str) -> Option<FrameId> {
         self.frames.iter().position(|f| f.name == name)
     }
+    /// Adds a frame rigidly attached to the body of frame `on`, at
+    /// `placement` relative to `on` (an operational frame, as Pinocchio's
+    /// `addFrame`): e.g. a contact point on a sole. `None` if a frame of
+    /// that name exists or `on` is not a frame.
+    pub fn add_frame(&mut self, name: &str, on: FrameId, placement: Transform<f64>) -> Option<FrameId> {
+        if self.frame_id(name).is_some() {
+            return None;
+        }
+        let parent = self.frames.get(on)?;
+        let frame =
+            Frame { name: name.to_owned(), parent: parent.parent, placement: parent.placement.compose(&placement) };
+        self.frames.push(frame);
+        Some(self.frames.len() - 1)
+    }
     /// The neutral configuration: zero, clamped into the position limits.
     pub fn neutral(&self) -> Vec<f64> {
         let mut q = vec![0.0; self.nq()];

@@ -12,13 +12,13 @@
 //! |---|---|---|
 //! | `dynamics` | (2.10) with τ_u = 0: ‖RNEA(q, v, a, f) − H τ‖∞ | N, N·m |
 //! | `dynamics_knots` | the same at the knots only | N, N·m |
-//! | `contact_position` | (2.12b) each contact sole at its footprint (x, lane y, z = 0) | m |
-//! | `contact_orientation` | (2.12b) the sole flat: roll, pitch, yaw = 0 | rad |
-//! | `contact_velocity` | (2.12b) the sole still: linear velocity = 0 | m/s |
-//! | `contact_angular_velocity` | (2.12b) the sole still: angular velocity = 0 | rad/s |
+//! | `contact_position` | (2.12b) each contact point (flat: the sole origin; heel or toe: the edge centre) at its footprint (x, lane y, z = 0) | m |
+//! | `contact_orientation` | (2.12b) flat: roll, pitch, yaw = 0; edge: roll, yaw = 0 and the rest of the sole above the ground (toe-up pitch ≥ 0 on the heel, ≤ 0 on the toe) | rad |
+//! | `contact_velocity` | (2.12b) the contact point still: linear velocity = 0 | m/s |
+//! | `contact_angular_velocity` | (2.12b) flat: angular velocity = 0; edge: ω_x = ω_z = 0 (free to roll about the edge) | rad/s |
 //! | `unilaterality` | (2.12b) f_z ≥ min_normal_force | N |
 //! | `friction` | (2.12b) \|f_x\|, \|f_y\| ≤ μ/√2 f_z (pyramid inscribed in the cone) | N |
-//! | `cop` | (2.12b) per-contact CoP in the sole shrunk by cop_margin | m |
+//! | `cop` | (2.12b) per-contact CoP in the sole shrunk by cop_margin (on an edge: on the edge segment shrunk by the lateral margin) | m |
 //! | `yaw_moment` | (2.12b) \|n_z\| ≤ max_yaw_moment | N·m |
 //! | `joint_position`, `joint_velocity`, `joint_torque` | (2.12b) URDF limits | rad, rad/s, N·m |
 //! | `torso_orientation` | (2.12b) base roll, pitch, yaw in `[bounds]` | rad |
@@ -44,7 +44,7 @@ use exo_model::{
 };
 use serde::Serialize;
 
-use crate::problem::{Problem, ProblemError};
+use crate::problem::{Edge, Problem, ProblemError};
 
 /// The trajectory could not be checked. Every variant names the artifact.
 #[derive(Debug, thiserror::Error)]
@@ -344,16 +344,16 @@ impl Checker<'_> {
     }
 
     /// Every family at `p`, whose domain's contacts are the feet `contacts`.
-    fn point(&mut self, p: &Point<'_>, contacts: &[usize]) -> Result<(), CheckError> {
+    fn point(&mut self, p: &Point<'_>, contacts: &[(usize, Edge)]) -> Result<(), CheckError> {
         let pb = self.pb;
         let model = &pb.model;
         self.kinematics_and_wrenches(p, &pb.domains[p.domain], contacts)?;
         // Dynamics (2.10): RNEA(q, v, a, f) = M a + C − Σ J_iᵀ f_i must equal H τ.
         self.fext.clear();
-        for (k, &c) in contacts.iter().enumerate() {
+        for (k, &(c, edge)) in contacts.iter().enumerate() {
             let w = &p.wrenches[k];
             self.fext.push(ExternalWrench {
-                frame: pb.feet[c].frame,
+                frame: pb.feet[c].edge_frame(edge),
                 wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
             });
         }
@@ -384,7 +384,7 @@ impl Checker<'_> {
         &mut self,
         p: &Point<'_>,
         dom: &crate::problem::Domain,
-        contacts: &[usize],
+        contacts: &[(usize, Edge)],
     ) -> Result<(), CheckError> {
         let pb = self.pb;
         let model = &pb.model;
@@ -393,26 +393,42 @@ impl Checker<'_> {
         let mu = spec.contact.mu / std::f64::consts::SQRT_2;
         let mut fz_total = 0.0;
         let mut cop_num = [0.0; 2];
-        for (k, &c) in contacts.iter().enumerate() {
+        for (k, &(c, edge)) in contacts.iter().enumerate() {
             let foot = &pb.feet[c];
-            let name = foot.name.as_str();
-            let x = frame_placement(model, &self.data, foot.frame);
-            let target = [dom.footprint_x[c], foot.lane_y, 0.0];
+            // The contact point: the sole origin (flat) or the edge centre,
+            // whose frame the problem adds to the model.
+            let (name, at) = (foot.name.as_str(), ["sole", "heel edge", "toe edge"][edge as usize]);
+            let frame = foot.edge_frame(edge);
+            let x = frame_placement(model, &self.data, frame);
+            let target = foot.edge_target(edge, dom.footprint_x[c]);
             let axes = ["x", "y", "z"];
             for (r, axis) in axes.iter().enumerate() {
                 let e = (x.trans.0[r] - target[r]).abs();
-                self.record(Fam::ContactPosition, p, e, || format!("{name} sole {axis}"))?;
+                self.record(Fam::ContactPosition, p, e, || format!("{name} {at} {axis}"))?;
             }
+            // Flat: roll, pitch and yaw zero. On an edge: roll and yaw zero
+            // (the edge along the world's y), the pitch free but for the
+            // rest of the sole staying above the ground: toe-up angle
+            // asin(R₂₀) ≥ 0 on the heel, ≤ 0 on the toe (signed violation).
             let rpy = x.rot.to_rpy();
+            let toe_up = x.rot.0[2][0].clamp(-1.0, 1.0).asin();
             for (r, what) in ["roll", "pitch", "yaw"].iter().enumerate() {
-                self.record(Fam::ContactOrientation, p, rpy[r].abs(), || format!("{name} sole {what}"))?;
+                let e = match (edge, r) {
+                    (Edge::Heel, 1) => -toe_up,
+                    (Edge::Toe, 1) => toe_up,
+                    _ => rpy[r].abs(),
+                };
+                self.record(Fam::ContactOrientation, p, e, || format!("{name} {at} {what}"))?;
             }
-            let vel = frame_velocity(model, &self.data, foot.frame, ReferenceFrame::LocalWorldAligned);
+            let vel = frame_velocity(model, &self.data, frame, ReferenceFrame::LocalWorldAligned);
             for (r, axis) in axes.iter().enumerate() {
-                self.record(Fam::ContactVelocity, p, vel.lin.0[r].abs(), || format!("{name} sole v{axis}"))?;
-                self.record(Fam::ContactAngularVelocity, p, vel.ang.0[r].abs(), || format!("{name} sole ω{axis}"))?;
+                self.record(Fam::ContactVelocity, p, vel.lin.0[r].abs(), || format!("{name} {at} v{axis}"))?;
+                if edge == Edge::Flat || r != 1 {
+                    let w = vel.ang.0[r].abs();
+                    self.record(Fam::ContactAngularVelocity, p, w, || format!("{name} {at} ω{axis}"))?;
+                }
             }
-            // Wrench constraints: force and moment about the sole origin, world axes.
+            // Wrench constraints: force and moment about the contact point, world axes.
             let w = &p.wrenches[k];
             let (fx, fy, fz) = (w[0], w[1], w[2]);
             let min_fz = spec.contact.min_normal_force;
@@ -424,14 +440,16 @@ impl Checker<'_> {
             let nz = w[5];
             let max_nz = spec.contact.max_yaw_moment;
             self.record(Fam::YawMoment, p, nz.abs() - max_nz, || format!("{name} n_z = {nz:.3} N·m (max {max_nz})"))?;
-            // Per-contact CoP in the sole's own axes: (−n_y / f_z, n_x / f_z).
-            let rt = x.rot.transpose();
+            // Per-contact CoP relative to the contact point: in the sole's
+            // own axes when flat, (−n_y / f_z, n_x / f_z); on an edge, in
+            // world axes (the edge is along y) and on the edge segment.
+            let rt = if edge == Edge::Flat { x.rot.transpose() } else { exo_model::spatial::Mat3::identity() };
             let fl = rt.mul_vec(&Vec3([w[0], w[1], w[2]]));
             let nl = rt.mul_vec(&Vec3([w[3], w[4], w[5]]));
             if fl.0[2] >= self.cop_min_force {
                 let cop = [-nl.0[1] / fl.0[2], nl.0[0] / fl.0[2]];
-                let half =
-                    [foot.length / 2.0 - spec.contact.cop_margin[0], foot.width / 2.0 - spec.contact.cop_margin[1]];
+                let along = if edge == Edge::Flat { foot.length / 2.0 - spec.contact.cop_margin[0] } else { 0.0 };
+                let half = [along, foot.width / 2.0 - spec.contact.cop_margin[1]];
                 for r in 0..2 {
                     let e = cop[r].abs() - half[r];
                     self.record(Fam::Cop, p, e, || {
@@ -602,17 +620,30 @@ pub fn check_named(artifact: &Artifact, origin: &str, settings: &CheckSettings) 
         }
         let mut feet = Vec::new();
         for c in &d.contacts {
-            if c.kind != ContactKind::Flat {
-                return Err(mismatch(format!("domain `{}`: contact `{}` is not flat ({:?})", d.name, c.frame, c.kind)));
-            }
             let foot = pb
                 .feet
                 .iter()
                 .position(|f| model.frames[f.frame].name == c.frame)
                 .ok_or_else(|| mismatch(format!("domain `{}`: contact frame `{}` is no foot", d.name, c.frame)))?;
-            feet.push(foot);
+            let edge = match c.kind {
+                ContactKind::HeelEdge => Edge::Heel,
+                ContactKind::ToeEdge => Edge::Toe,
+                ContactKind::Flat => Edge::Flat,
+                other => return Err(mismatch(format!("domain `{}`: unknown contact kind {other:?}", d.name))),
+            };
+            let expected = pd.contacts.iter().position(|&f| f == foot).map(|k| pd.edges[k]);
+            if expected.is_some_and(|e| e != edge) {
+                return Err(mismatch(format!(
+                    "domain `{}`: contact `{}` is {:?} in the trajectory, {:?} in the problem",
+                    d.name,
+                    c.frame,
+                    c.kind,
+                    expected.expect("some")
+                )));
+            }
+            feet.push((foot, edge));
         }
-        let (mut a, mut b) = (feet.clone(), pd.contacts.clone());
+        let (mut a, mut b) = (feet.iter().map(|f| f.0).collect::<Vec<_>>(), pd.contacts.clone());
         a.sort();
         b.sort();
         if a != b {

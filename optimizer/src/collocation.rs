@@ -23,6 +23,10 @@ pub struct Point {
     pub offset: usize,
     /// Contact feet of the domain (indices into `Problem::feet`).
     pub contacts: Vec<usize>,
+    /// How each contact touches the ground, and the frame its wrench acts
+    /// at (parallel to `contacts`; see [`crate::problem::Domain`]).
+    pub edges: Vec<crate::problem::Edge>,
+    pub frames: Vec<exo_model::FrameId>,
     /// Quadrature weight of the running cost at this point.
     pub weight: f64,
 }
@@ -74,7 +78,18 @@ impl Layout {
             let n = d.spec.intervals;
             let h = d.spec.duration.nominal() / n as f64;
             let mut push = |t: f64, is_mid: bool, first: bool, last: bool, weight: f64, points: &mut Vec<Point>| {
-                points.push(Point { domain: j, t, is_mid, first, last, offset, contacts: d.contacts.clone(), weight });
+                points.push(Point {
+                    domain: j,
+                    t,
+                    is_mid,
+                    first,
+                    last,
+                    offset,
+                    contacts: d.contacts.clone(),
+                    edges: d.edges.clone(),
+                    frames: d.contact_frames.clone(),
+                    weight,
+                });
                 offset += nq + 2 * nv + nu + 6 * d.contacts.len();
                 points.len() - 1
             };

@@ -110,6 +110,7 @@ fn convex_hull(mut pts: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
 /// The artifact of a solution `x` (physical variables) of `nlp`: per knot
 /// the state, torques and wrenches, with CoM, CoP (2.9) and DCM (2.8).
 pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_model::artifact::Artifact {
+    use crate::problem::Edge;
     use exo_model::artifact::{
         Artifact, Contact, ContactKind, Domain, FORMAT_VERSION, Header, Knot, MirrorSpec, Transcription as Tr,
         content_hash,
@@ -127,11 +128,20 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
         .enumerate()
         .map(|(j, d)| {
             let (a, _) = l.domain_ends[j];
+            // Support polygon: the hull of the flat soles' corners and of the
+            // edges' end points.
             let mut corners = Vec::new();
-            for &c in &d.contacts {
+            for (&c, &edge) in d.contacts.iter().zip(&d.edges) {
                 let f = &pb.feet[c];
-                for (sx, sy) in [(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)] {
-                    corners.push([d.footprint_x[c] + sx * f.length / 2.0, f.lane_y + sy * f.width / 2.0]);
+                let xs: &[f64] = match edge {
+                    Edge::Flat => &[1.0, -1.0],
+                    Edge::Heel => &[-1.0],
+                    Edge::Toe => &[1.0],
+                };
+                for &sx in xs {
+                    for sy in [1.0, -1.0] {
+                        corners.push([d.footprint_x[c] + sx * f.length / 2.0, f.lane_y + sy * f.width / 2.0]);
+                    }
                 }
             }
             Domain {
@@ -141,13 +151,22 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
                 contacts: d
                     .contacts
                     .iter()
-                    .map(|&c| Contact { frame: model.frames[pb.feet[c].frame].name.clone(), kind: ContactKind::Flat })
+                    .zip(&d.edges)
+                    .map(|(&c, &edge)| Contact {
+                        frame: model.frames[pb.feet[c].frame].name.clone(),
+                        kind: match edge {
+                            Edge::Flat => ContactKind::Flat,
+                            Edge::Heel => ContactKind::HeelEdge,
+                            Edge::Toe => ContactKind::ToeEdge,
+                        },
+                    })
                     .collect(),
                 support_polygon: convex_hull(corners),
-                cyclic: d.spec.cyclic,
-                mirror: d
-                    .spec
-                    .cyclic
+                cyclic: pb.cycle.as_ref().is_some_and(|c| c.contains(&j)),
+                mirror: pb
+                    .cycle
+                    .as_ref()
+                    .is_some_and(|c| c.contains(&j))
                     .then(|| MirrorSpec { perm: pb.symmetry.perm.clone(), sign: pb.symmetry.sign.clone() }),
             }
         })
@@ -166,14 +185,15 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
             let mut wrenches = Vec::new();
             let (mut fz, mut mx, mut my) = (0.0, 0.0, 0.0);
             let mut ftot = [0.0; 3];
-            for (k, &foot) in pt.contacts.iter().enumerate() {
+            for (k, &frame) in pt.frames.iter().enumerate() {
                 let w0 = l.wrench(p, k);
                 let w: [f64; 6] = x[w0..w0 + 6].try_into().expect("six wrench components");
-                let o = frame_placement(model, &data, pb.feet[foot].frame).trans;
-                // CoP (2.9) of the total wrench on the ground plane.
+                let o = frame_placement(model, &data, frame).trans;
+                // CoP (2.9) of the total wrench on the ground plane z = 0,
+                // with the moment carried from the contact frame's origin.
                 fz += w[2];
-                mx += o.0[0] * w[2] - w[4];
-                my += o.0[1] * w[2] + w[3];
+                mx += o.0[0] * w[2] - o.0[2] * w[0] - w[4];
+                my += o.0[1] * w[2] - o.0[2] * w[1] + w[3];
                 for i in 0..3 {
                     ftot[i] += w[i];
                 }

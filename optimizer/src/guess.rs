@@ -11,34 +11,84 @@ use exo_model::spatial::{Force, Vec3};
 use exo_model::{Data, ExternalWrench, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement, rnea};
 
 use crate::collocation::Layout;
-use crate::problem::Problem;
+use crate::problem::{Edge, Problem};
 
 fn smoothstep(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     s * s * (3.0 - 2.0 * s)
 }
 
-/// Foot targets (x, y, z) of every foot at point `p`, all flat.
-fn foot_targets(problem: &Problem, layout: &Layout, p: usize) -> Vec<[f64; 3]> {
-    let pt = &layout.points[p];
-    let d = &problem.domains[pt.domain];
-    let (a, b) = layout.domain_ends[pt.domain];
-    let tau = (pt.t - layout.points[a].t) / (layout.points[b].t - layout.points[a].t);
-    problem
-        .feet
-        .iter()
-        .enumerate()
-        .map(|(f, foot)| {
-            if d.swing == Some(f) {
-                let x0 = d.footprint_x[f];
-                let x1 = d.footprint_x[1 - f] + d.spec.step.unwrap_or(0.0);
-                let h = d.spec.swing_height.unwrap_or(0.0);
-                [x0 + (x1 - x0) * smoothstep(tau), foot.lane_y, 4.0 * h * tau * (1.0 - tau)]
-            } else {
-                [d.footprint_x[f], foot.lane_y, 0.0]
+/// Toe-up pitch [rad] of a foot that lands on its heel in domain `d` (the
+/// middle of its `landing_pitch` range), or 0 for a flat landing.
+fn landing_pitch(d: &crate::problem::Domain) -> f64 {
+    d.spec.landing_pitch.map_or(0.0, |r| 0.5 * (r[0] + r[1]))
+}
+
+/// A foot's target: sole origin (x, y, z) and toe-up pitch.
+#[derive(Clone, Copy, Debug)]
+struct FootTarget {
+    origin: [f64; 3],
+    pitch: f64,
+}
+
+impl FootTarget {
+    /// The sole resting on its edge `edge` at `point` (the edge centre),
+    /// pitched toe-up by `pitch`.
+    fn on_edge(foot: &crate::problem::Foot, edge: Edge, point: [f64; 3], pitch: f64) -> FootTarget {
+        let r = -edge.offset(foot.length);
+        FootTarget { origin: [point[0] + r * pitch.cos(), point[1], point[2] + r * pitch.sin()], pitch }
+    }
+}
+
+/// The target of foot `f` at the fraction `tau` of domain `j`. Contact
+/// feet rest on their footprints: flat, or rolling on an edge (a heel
+/// from the landing pitch down to flat, a toe from flat up to the pitch of
+/// the next heel landing); the swing foot goes from where the previous
+/// domain left it to its landing along a smooth arc.
+fn foot_target(problem: &Problem, j: usize, f: usize, tau: f64) -> FootTarget {
+    let d = &problem.domains[j];
+    let foot = &problem.feet[f];
+    let roll = problem.domains.iter().map(landing_pitch).fold(0.0, f64::max);
+    if let Some(k) = d.contacts.iter().position(|&c| c == f) {
+        let edge = d.edges[k];
+        let point = foot.edge_target(edge, d.footprint_x[f]);
+        let pitch = match edge {
+            Edge::Flat => 0.0,
+            Edge::Heel => {
+                let from = j.checked_sub(1).map_or(roll, |i| landing_pitch(&problem.domains[i]));
+                from * (1.0 - smoothstep(tau))
             }
-        })
-        .collect()
+            Edge::Toe => -roll * smoothstep(tau),
+        };
+        return FootTarget::on_edge(foot, edge, point, pitch);
+    }
+    // Swing: from the end of the previous domain to the landing.
+    let from = match j.checked_sub(1) {
+        Some(i) => foot_target(problem, i, f, 1.0),
+        None => FootTarget { origin: [d.footprint_x[f], foot.lane_y, 0.0], pitch: 0.0 },
+    };
+    let edge = d.spec.landing;
+    let x1 = d.footprint_x[1 - f] + d.spec.step.unwrap_or(0.0);
+    let to = FootTarget::on_edge(foot, edge, foot.edge_target(edge, x1), landing_pitch(d));
+    let h = d.spec.swing_height.unwrap_or(0.0);
+    let s = smoothstep(tau);
+    let lerp = |a: f64, b: f64| a + (b - a) * s;
+    FootTarget {
+        origin: [
+            lerp(from.origin[0], to.origin[0]),
+            foot.lane_y,
+            lerp(from.origin[2], to.origin[2]) + 4.0 * h * tau * (1.0 - tau),
+        ],
+        pitch: lerp(from.pitch, to.pitch),
+    }
+}
+
+/// Foot targets of every foot at point `p`.
+fn foot_targets(problem: &Problem, layout: &Layout, p: usize) -> Vec<FootTarget> {
+    let pt = &layout.points[p];
+    let (a, b) = layout.domain_ends[pt.domain];
+    let tau = (pt.t - layout.points[a].t) / (layout.points[b].t - layout.points[a].t).max(1e-12);
+    (0..problem.feet.len()).map(|f| foot_target(problem, pt.domain, f, tau)).collect()
 }
 
 /// Physical variable vector of the guess (bounds are applied by the caller).
@@ -46,37 +96,42 @@ pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
     let model = &problem.model;
     let mut data = Data::new(model);
     let (nq, nv) = (layout.nq, layout.nv);
-    let total = layout.duration();
-    let dist = problem.distance();
     let np = layout.points.len();
     let mut qs: Vec<Vec<f64>> = Vec::with_capacity(np);
     let mut q = problem.q_stand.clone();
     // Leg joints moved by IK: every actuated coordinate.
-    let cols: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+    let cols: Vec<usize> = std::iter::once(2).chain(model.actuated().map(|j| j.idx)).collect();
     for p in 0..np {
         let pt = &layout.points[p];
         let d = &problem.domains[pt.domain];
         let (a, b) = layout.domain_ends[pt.domain];
         let tau = (pt.t - layout.points[a].t) / (layout.points[b].t - layout.points[a].t).max(1e-12);
-        q[0] = problem.q_stand[0] + dist * pt.t / total;
+        let targets = foot_targets(problem, layout, p);
+        // The base between the feet, swaying over the stance foot; its
+        // height is left to the inverse kinematics.
+        let mid = targets.iter().map(|t| t.origin[0]).sum::<f64>() / targets.len() as f64;
+        q[0] = problem.q_stand[0] + mid;
         q[1] = match d.contacts.as_slice() {
             [s] => 0.6 * problem.feet[*s].lane_y * (std::f64::consts::PI * tau).sin(),
             _ => 0.0,
         };
-        let targets = foot_targets(problem, layout, p);
-        for _ in 0..20 {
+        for _ in 0..30 {
             forward_kinematics(model, &mut data, &q);
             let mut r = DVector::zeros(6 * problem.feet.len());
             let mut jm = DMatrix::zeros(6 * problem.feet.len(), cols.len());
             for (f, foot) in problem.feet.iter().enumerate() {
                 let x = frame_placement(model, &data, foot.frame);
-                let rot = &x.rot.0;
                 for k in 0..3 {
-                    r[6 * f + k] = x.trans.0[k] - targets[f][k];
+                    r[6 * f + k] = x.trans.0[k] - targets[f].origin[k];
                 }
-                r[6 * f + 3] = 0.5 * (rot[2][1] - rot[1][2]);
-                r[6 * f + 4] = 0.5 * (rot[0][2] - rot[2][0]);
-                r[6 * f + 5] = 0.5 * (rot[1][0] - rot[0][1]);
+                // Orientation error: the skew part of R R_targetᵀ, with the
+                // target pitched toe-up (a rotation by −pitch about y).
+                let (c, sn) = (targets[f].pitch.cos(), targets[f].pitch.sin());
+                let target = exo_model::spatial::Mat3([[c, 0.0, -sn], [0.0, 1.0, 0.0], [sn, 0.0, c]]);
+                let e = x.rot.mul_mat(&target.transpose()).0;
+                r[6 * f + 3] = 0.5 * (e[2][1] - e[1][2]);
+                r[6 * f + 4] = 0.5 * (e[0][2] - e[2][0]);
+                r[6 * f + 5] = 0.5 * (e[1][0] - e[0][1]);
                 let j = frame_jacobian(model, &mut data, foot.frame, ReferenceFrame::LocalWorldAligned);
                 for row in 0..6 {
                     for (c, &col) in cols.iter().enumerate() {
@@ -129,23 +184,25 @@ pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
         let tau = (pt.t - layout.points[a].t) / (layout.points[b].t - layout.points[a].t).max(1e-12);
         let mut fext = Vec::new();
         for (k, &c) in pt.contacts.iter().enumerate() {
-            let share = if pt.contacts.len() == 1 {
-                1.0
-            } else if d.unload_at_end == Some(c) {
-                0.5 * (1.0 - tau)
-            } else if d.unload_at_end.is_some() {
-                0.5 * (1.0 + tau)
-            } else if pt.domain > 0 && problem.domains[pt.domain - 1].contacts == [c] {
-                1.0 - 0.5 * tau
-            } else if pt.domain > 0 && problem.domains[pt.domain - 1].contacts.len() == 1 {
-                0.5 * tau
-            } else {
-                0.5
+            // The weight moves linearly from where the previous domain left
+            // it to where the next one takes it (or the domain unloads it).
+            let single = |d: &crate::problem::Domain| (d.contacts.len() == 1).then(|| d.contacts[0]);
+            let start = match pt.domain.checked_sub(1).and_then(|j| single(&problem.domains[j])) {
+                Some(stance) => f64::from(u8::from(stance == c)),
+                None if pt.contacts.len() == 1 => 1.0,
+                None => 0.5,
             };
+            let end = match (d.unload_at_end, problem.domains.get(pt.domain + 1).and_then(single)) {
+                (Some(u), _) => f64::from(u8::from(u != c)),
+                (None, Some(stance)) => f64::from(u8::from(stance == c)),
+                (None, None) if pt.contacts.len() == 1 => 1.0,
+                (None, None) => 0.5,
+            };
+            let share = if pt.contacts.len() == 1 { 1.0 } else { start + (end - start) * tau };
             let w = layout.wrench(p, k);
             x[w + 2] = share * weight;
             fext.push(ExternalWrench {
-                frame: problem.feet[c].frame,
+                frame: pt.frames[k],
                 wrench: Force { lin: Vec3([0.0, 0.0, share * weight]), ang: Vec3([0.0; 3]) },
             });
         }

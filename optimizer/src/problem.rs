@@ -132,6 +132,33 @@ impl Duration {
     }
 }
 
+/// How a contact foot touches the ground: flat, or on one edge of its sole
+/// (foot-rolling, thesis §2.2.3).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Edge {
+    /// The whole sole on the ground, still.
+    #[default]
+    Flat,
+    /// The heel edge (the sole's back edge, `x = −length/2` in the sole
+    /// frame) still on the ground; the foot pitches freely about it.
+    Heel,
+    /// The toe edge (`x = +length/2`) still on the ground; free pitch.
+    Toe,
+}
+
+impl Edge {
+    /// Position of the edge's centre along the sole's x axis, for a sole of
+    /// length `length` (0 for a flat contact: the sole frame's origin).
+    pub fn offset(self, length: f64) -> f64 {
+        match self {
+            Edge::Flat => 0.0,
+            Edge::Heel => -0.5 * length,
+            Edge::Toe => 0.5 * length,
+        }
+    }
+}
+
 /// `[[domains]]`: one contact phase.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -142,8 +169,19 @@ pub struct DomainSpec {
     pub duration: Duration,
     /// Collocation intervals.
     pub intervals: usize,
-    /// Feet (names of `[feet]`) resting flat and still on the ground.
+    /// Feet (names of `[feet]`) on the ground, flat and still unless
+    /// `edges` says otherwise. The first is the stance (support) foot.
     pub contacts: Vec<String>,
+    /// Contact feet resting on an edge instead of flat, e.g.
+    /// `edges = { left = "heel", right = "toe" }` (thesis §2.2.3, CD).
+    #[serde(default)]
+    pub edges: BTreeMap<String, Edge>,
+    /// Single support: how the swing foot lands, `"flat"` (default) or
+    /// `"heel"` (thesis §2.2.3); the next domain must then hold it on its heel.
+    #[serde(default)]
+    pub landing: Edge,
+    /// Heel landing: range of the sole's toe-up pitch at touch-down [rad].
+    pub landing_pitch: Option<[f64; 2]>,
     /// The standing posture is imposed at the start (with zero velocity).
     #[serde(default)]
     pub initial_posture: bool,
@@ -159,8 +197,10 @@ pub struct DomainSpec {
     /// Double support: the foot whose normal force is zero at the end
     /// (the weight has shifted onto the other one).
     pub unload_at_end: Option<String>,
-    /// The domain is cyclic: its end state is the mirror image of its start
-    /// state moved forward by `step` (periodicity (2.12e)).
+    /// The domain belongs to the cycle: the consecutive cyclic domains are
+    /// looped as a whole, and the state at the end of the last is the mirror
+    /// image of the state at the start of the first, moved forward by the
+    /// `step` of the cycle's single support (periodicity (2.12e)).
     #[serde(default)]
     pub cyclic: bool,
 }
@@ -211,6 +251,26 @@ pub struct Foot {
     pub width: f64,
     /// Lateral position of the foot at the standing posture [m].
     pub lane_y: f64,
+    /// Frames at the centres of the heel and toe edges of the sole, on the
+    /// sole's body (named `<frame>/heel_edge`, `<frame>/toe_edge`).
+    pub heel_frame: FrameId,
+    pub toe_frame: FrameId,
+}
+
+impl Foot {
+    /// The frame a contact of kind `edge` acts at.
+    pub fn edge_frame(&self, edge: Edge) -> FrameId {
+        match edge {
+            Edge::Flat => self.frame,
+            Edge::Heel => self.heel_frame,
+            Edge::Toe => self.toe_frame,
+        }
+    }
+    /// Where the contact point of kind `edge` rests when the foot's
+    /// footprint (sole origin, flat) is at `x`: `[x + offset, lane_y, 0]`.
+    pub fn edge_target(&self, edge: Edge, x: f64) -> [f64; 3] {
+        [x + edge.offset(self.length), self.lane_y, 0.0]
+    }
 }
 
 /// A domain resolved: contact feet by index into [`Problem::feet`].
@@ -218,6 +278,13 @@ pub struct Foot {
 pub struct Domain {
     pub spec: DomainSpec,
     pub contacts: Vec<usize>,
+    /// How each contact touches the ground (parallel to `contacts`).
+    pub edges: Vec<Edge>,
+    /// The frame each contact's wrench acts at, world axes (parallel to
+    /// `contacts`): the sole frame for a flat contact, the frame at the
+    /// edge's centre for an edge contact (added to the model by
+    /// [`Problem::load`], see [`Foot::edge_frame`]).
+    pub contact_frames: Vec<FrameId>,
     /// Single support: the swing foot.
     pub swing: Option<usize>,
     /// x of each foot's footprint during this domain (where it rests if
@@ -239,6 +306,8 @@ pub struct Problem {
     pub symmetry: SymmetryMap,
     pub feet: Vec<Foot>,
     pub domains: Vec<Domain>,
+    /// The cycle: the range of consecutive cyclic domains, if any.
+    pub cycle: Option<std::ops::Range<usize>>,
     /// Standing posture (base placed so that the soles rest on z = 0).
     pub q_stand: Vec<f64>,
     pub ipopt: crate::ipopt::Settings,
@@ -293,7 +362,7 @@ impl Problem {
         text: String,
         urdf_text: String,
         urdf_path: PathBuf,
-        model: Model,
+        mut model: Model,
     ) -> Result<Problem, ProblemError> {
         let p = path.display().to_string();
         let invalid =
@@ -322,8 +391,7 @@ impl Problem {
         if spec.feet.len() != 2 {
             return Err(invalid("feet", format!("a biped has two feet, got {}", spec.feet.len())));
         }
-        let mut data = Data::new(&model);
-        forward_kinematics(&model, &mut data, &q_stand);
+        // Feet, and the frames at the centres of their sole edges.
         let mut feet = Vec::new();
         for (name, f) in &spec.feet {
             let frame = model.frame_id(&f.frame).ok_or_else(|| {
@@ -331,8 +399,29 @@ impl Problem {
             })?;
             positive(&format!("feet.{name}.length"), f.length)?;
             positive(&format!("feet.{name}.width"), f.width)?;
-            let x = frame_placement(&model, &data, frame);
-            feet.push(Foot { name: name.clone(), frame, length: f.length, width: f.width, lane_y: x.trans.0[1] });
+            let mut edge = |kind: &str, x: f64| {
+                let mut at = exo_model::spatial::Transform::identity();
+                at.trans.0[0] = x;
+                model.add_frame(&format!("{}/{kind}_edge", f.frame), frame, at).ok_or_else(|| {
+                    invalid(&format!("feet.{name}.frame"), format!("frame `{}/{kind}_edge` already exists", f.frame))
+                })
+            };
+            let heel_frame = edge("heel", -0.5 * f.length)?;
+            let toe_frame = edge("toe", 0.5 * f.length)?;
+            feet.push(Foot {
+                name: name.clone(),
+                frame,
+                length: f.length,
+                width: f.width,
+                lane_y: 0.0,
+                heel_frame,
+                toe_frame,
+            });
+        }
+        let mut data = Data::new(&model);
+        forward_kinematics(&model, &mut data, &q_stand);
+        for foot in &mut feet {
+            foot.lane_y = frame_placement(&model, &data, foot.frame).trans.0[1];
         }
         // Base height: the lowest sole on the ground; the soles must be level.
         let z: Vec<f64> = feet.iter().map(|f| frame_placement(&model, &data, f.frame).trans.0[2]).collect();
@@ -412,8 +501,34 @@ impl Problem {
             if d.final_posture && k != last {
                 return Err(invalid(&field("final_posture"), "only the last domain ends at the posture".into()));
             }
-            if d.cyclic && swing.is_none() {
-                return Err(invalid(&field("cyclic"), "only single-support domains are cyclic here".into()));
+            let mut edges = vec![Edge::Flat; contacts.len()];
+            for (name, &edge) in &d.edges {
+                let f = foot_index(name, &field("edges"))?;
+                let k = contacts.iter().position(|&c| c == f).ok_or_else(|| {
+                    invalid(&field(&format!("edges.{name}")), format!("foot `{name}` is not a contact of the domain"))
+                })?;
+                edges[k] = edge;
+            }
+            if swing.is_none() && (d.landing != Edge::Flat || d.landing_pitch.is_some()) {
+                return Err(invalid(&field("landing"), "only single-support domains have a landing".into()));
+            }
+            match (d.landing, d.landing_pitch) {
+                (Edge::Toe, _) => return Err(invalid(&field("landing"), "a foot lands flat or on its heel".into())),
+                (Edge::Heel, None) => {
+                    return Err(invalid(&field("landing_pitch"), "a heel landing needs its pitch range".into()));
+                }
+                (Edge::Heel, Some(r)) => {
+                    if !(r[0].is_finite() && r[1].is_finite() && 0.0 <= r[0] && r[0] <= r[1] && r[1] < 1.5) {
+                        return Err(invalid(
+                            &field("landing_pitch"),
+                            format!("{r:?} must satisfy 0 ≤ lower ≤ upper < 1.5 rad"),
+                        ));
+                    }
+                }
+                (Edge::Flat, Some(_)) => {
+                    return Err(invalid(&field("landing_pitch"), "only with `landing = \"heel\"`".into()));
+                }
+                (Edge::Flat, None) => {}
             }
             let unload_at_end = match &d.unload_at_end {
                 Some(name) => {
@@ -428,7 +543,16 @@ impl Problem {
             if let Some(h) = d.swing_height {
                 positive(&field("swing_height"), h)?;
             }
-            domains.push(Domain { spec: d.clone(), contacts, swing, footprint_x: footprint_x.clone(), unload_at_end });
+            let contact_frames = contacts.iter().zip(&edges).map(|(&c, &e)| feet[c].edge_frame(e)).collect();
+            domains.push(Domain {
+                spec: d.clone(),
+                contacts,
+                edges,
+                contact_frames,
+                swing,
+                footprint_x: footprint_x.clone(),
+                unload_at_end,
+            });
             if let (Some(s), Some(step)) = (swing, d.step) {
                 footprint_x[s] = footprint_x[1 - s] + step;
             }
@@ -445,10 +569,84 @@ impl Problem {
                 }
             }
         }
+        // A foot that lands on its heel is held on its heel next; a foot
+        // changes edge only through a flat contact or a swing.
+        for (k, w) in domains.windows(2).enumerate() {
+            if let Some(s) = w[0].swing {
+                let next = w[1].contacts.iter().position(|&c| c == s).map(|i| w[1].edges[i]);
+                if w[0].spec.landing == Edge::Heel && next != Some(Edge::Heel) {
+                    return Err(invalid(
+                        &format!("domains[{}] ({}).edges", k + 1, w[1].spec.name),
+                        format!(
+                            "foot `{}` lands on its heel in `{}`: it must be a heel contact here",
+                            feet[s].name, w[0].spec.name
+                        ),
+                    ));
+                }
+            }
+            for (i, &c) in w[1].contacts.iter().enumerate() {
+                let before = w[0].contacts.iter().position(|&b| b == c).map(|j| w[0].edges[j]);
+                if let Some(e) = before
+                    && e != Edge::Flat
+                    && w[1].edges[i] != Edge::Flat
+                    && w[1].edges[i] != e
+                {
+                    return Err(invalid(
+                        &format!("domains[{}] ({}).edges", k + 1, w[1].spec.name),
+                        format!("foot `{}` goes from one edge to the other without a flat contact", feet[c].name),
+                    ));
+                }
+            }
+        }
+        let cycle = Self::cycle(&domains, &feet, &invalid)?;
         let ipopt = crate::ipopt::Settings::from_toml(&spec.ipopt)
             .map_err(|source| ProblemError::Ipopt { path: p.clone(), source })?;
         ipopt.validate().map_err(|source| ProblemError::Ipopt { path: p.clone(), source })?;
-        Ok(Problem { spec, path, text, urdf_text, urdf_path, model, symmetry, feet, domains, q_stand, ipopt })
+        Ok(Problem { spec, path, text, urdf_text, urdf_path, model, symmetry, feet, domains, cycle, q_stand, ipopt })
+    }
+
+    /// The cycle of (2.12e): the consecutive cyclic domains, with exactly one
+    /// single support, whose swing foot starts the cycle one step behind the
+    /// stance foot (so that the end is the start mirrored and moved forward
+    /// by the step).
+    fn cycle(
+        domains: &[Domain],
+        feet: &[Foot],
+        invalid: &dyn Fn(&str, String) -> ProblemError,
+    ) -> Result<Option<std::ops::Range<usize>>, ProblemError> {
+        let cyclic: Vec<usize> = (0..domains.len()).filter(|&k| domains[k].spec.cyclic).collect();
+        let (Some(&first), Some(&last)) = (cyclic.first(), cyclic.last()) else { return Ok(None) };
+        let field = |k: usize| format!("domains[{k}] ({}).cyclic", domains[k].spec.name);
+        if last + 1 - first != cyclic.len() {
+            return Err(invalid(&field(last), "the cyclic domains must be consecutive (one cycle)".into()));
+        }
+        let swings: Vec<usize> = (first..=last).filter(|&k| domains[k].swing.is_some()).collect();
+        let [s] = swings[..] else {
+            return Err(invalid(
+                &field(first),
+                format!("the cycle must hold exactly one single support, it holds {}", swings.len()),
+            ));
+        };
+        let (d, start) = (&domains[s], &domains[first]);
+        let swing = d.swing.expect("single support");
+        let step = d.spec.step.expect("validated: single supports have a step");
+        let gap = start.footprint_x[1 - swing] - start.footprint_x[swing];
+        if (gap - step).abs() > 1e-9 {
+            return Err(invalid(
+                &format!("domains[{s}] ({}).step", d.spec.name),
+                format!(
+                    "the cycle starts with foot `{}` {gap} m behind foot `{}`, so its step must be {gap} m, not {step} m",
+                    feet[swing].name,
+                    feet[1 - swing].name
+                ),
+            ));
+        }
+        Ok(Some(first..last + 1))
+    }
+
+    /// Step s of the cycle's periodicity (2.12e) [m].
+    pub fn cycle_step(&self) -> f64 {
+        self.cycle.clone().and_then(|r| r.filter_map(|k| self.domains[k].spec.step).next()).unwrap_or(0.0)
     }
 
     /// Distance walked: the footprint x of the feet at the end.

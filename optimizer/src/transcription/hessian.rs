@@ -131,7 +131,7 @@ impl HessianStructure {
         for p in 0..layout.points.len() {
             let start = s.pattern.len();
             let mut entries = std::mem::take(&mut s.pattern);
-            s.point_entries(problem, layout, p, |r, c| entries.push((r.max(c), r.min(c))));
+            s.point_entries(layout, p, |r, c| entries.push((r.max(c), r.min(c))));
             s.pattern = entries;
             s.ranges.push(start..s.pattern.len());
         }
@@ -146,7 +146,7 @@ impl HessianStructure {
     }
 
     /// The entries of point `p`, in the order [`point_values`] fills them.
-    fn point_entries(&self, problem: &Problem, layout: &Layout, p: usize, mut entry: impl FnMut(usize, usize)) {
+    fn point_entries(&self, layout: &Layout, p: usize, mut entry: impl FnMut(usize, usize)) {
         let (q0, a0, t0) = (layout.q(p), layout.a(p), layout.tau(p));
         debug_assert_eq!(layout.v(p), q0 + layout.nq, "v follows q");
         for &(a, b) in &self.qv_pairs {
@@ -157,8 +157,8 @@ impl HessianStructure {
                 entry(a0 + k, q0 + i);
             }
         }
-        for (k, &c) in layout.points[p].contacts.iter().enumerate() {
-            let moves = &self.moves[problem.feet[c].frame];
+        for (k, &frame) in layout.points[p].frames.iter().enumerate() {
+            let moves = &self.moves[frame];
             let w0 = layout.wrench(p, k);
             for (i, _) in self.curving.iter().filter(|(i, _)| moves[*i]) {
                 for r in 0..6 {
@@ -266,18 +266,30 @@ impl Inputs<'_> {
             ws.a[i] = HyperDual64::from(x[ia + i]);
         }
         ws.fext.clear();
-        for (c, &foot) in pt.contacts.iter().enumerate() {
+        for (c, &frame) in pt.frames.iter().enumerate() {
             let w = &x[l.wrench(p, c)..l.wrench(p, c) + 6];
             let h = |i: usize| HyperDual64::from(w[i]);
             ws.fext.push(ExternalWrench {
-                frame: pb.feet[foot].frame,
+                frame,
                 wrench: Force { lin: Vec3([h(0), h(1), h(2)]), ang: Vec3([h(3), h(4), h(5)]) },
             });
         }
-        // λ of the contact-acceleration rows, the last kinematic rows.
-        let acc_feet: Vec<usize> = Transcription::acceleration_feet(pb, pt).collect();
-        let acc0 = rows.n_kinematic - 6 * acc_feet.len();
-        let lambda_acc = &lambda_kin[acc0..];
+        // λ of the contact-acceleration rows, the last kinematic rows, as a
+        // 6-vector per contact frame (zero on the components not held).
+        let acc0 = rows.n_kinematic - Transcription::acceleration_row_count(pb, pt);
+        let mut next = acc0;
+        let acc_feet: Vec<(usize, [f64; 6])> = Transcription::acceleration_feet(pb, pt)
+            .map(|(frame, mask)| {
+                let mut lam = [0.0; 6];
+                for (r, &held) in mask.iter().enumerate() {
+                    if held {
+                        lam[r] = lambda_kin[next];
+                        next += 1;
+                    }
+                }
+                (frame, lam)
+            })
+            .collect();
         // v × v: φ is quadratic in v with v-independent curvature,
         // `λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` (gravity, a and the wrenches
         // off), so its entries come by polarization of that homogeneous
@@ -289,7 +301,7 @@ impl Inputs<'_> {
         }
         for i in 0..nv {
             ws.vr[i] = 1.0;
-            ws.q_unit[i] = velocity_quadratic(pb, &s.no_gravity, ws, &acc_feet, lambda_dyn, lambda_acc);
+            ws.q_unit[i] = velocity_quadratic(&s.no_gravity, ws, &acc_feet, lambda_dyn);
             ws.vr[i] = 0.0;
         }
         for &(a, b) in &s.qv_pairs {
@@ -300,7 +312,7 @@ impl Inputs<'_> {
                 } else {
                     ws.vr[i] = 1.0;
                     ws.vr[j] = 1.0;
-                    let qij = velocity_quadratic(pb, &s.no_gravity, ws, &acc_feet, lambda_dyn, lambda_acc);
+                    let qij = velocity_quadratic(&s.no_gravity, ws, &acc_feet, lambda_dyn);
                     ws.vr[i] = 0.0;
                     ws.vr[j] = 0.0;
                     qij - ws.q_unit[i] - ws.q_unit[j]
@@ -337,11 +349,10 @@ impl Inputs<'_> {
             ws.lambda_d[i] = Dual64::from(lambda_dyn[i]);
         }
         ws.fext_d.clear();
-        for (j, &c) in acc_feet.iter().enumerate() {
-            let lam = &lambda_acc[6 * j..6 * j + 6];
+        for &(frame, lam) in &acc_feet {
             let d = |r: usize| Dual64::from(-lam[r]);
             ws.fext_d.push(ExternalWrench {
-                frame: pb.feet[c].frame,
+                frame,
                 wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
             });
         }
@@ -357,21 +368,17 @@ impl Inputs<'_> {
         // w × q: −∂(J(q) λ_dyn)/∂q_i of each contact frame, from one
         // forward-kinematics pass per coordinate.
         let first_w = k;
-        let n_moving: Vec<usize> = pt
-            .contacts
-            .iter()
-            .map(|&c| s.curving.iter().filter(|(i, _)| s.moves[pb.feet[c].frame][*i]).count())
-            .collect();
+        let n_moving: Vec<usize> =
+            pt.frames.iter().map(|&f| s.curving.iter().filter(|(i, _)| s.moves[f][*i]).count()).collect();
         let mut seen = vec![0usize; pt.contacts.len()];
         for (i, _) in &s.curving {
-            if !pt.contacts.iter().any(|&c| s.moves[pb.feet[c].frame][*i]) {
+            if !pt.frames.iter().any(|&f| s.moves[f][*i]) {
                 continue;
             }
             ws.qd[*i].eps = 1.0;
             forward_kinematics_velocity(model, &mut ws.dual, &ws.qd, &ws.lambda_d);
             let mut base = first_w;
-            for (c, &foot) in pt.contacts.iter().enumerate() {
-                let frame = pb.feet[foot].frame;
+            for (c, &frame) in pt.frames.iter().enumerate() {
                 if s.moves[frame][*i] {
                     let vel = frame_velocity(model, &ws.dual, frame, ReferenceFrame::LocalWorldAligned);
                     let at = base + 6 * seen[c];
@@ -409,25 +416,17 @@ impl Inputs<'_> {
 /// of φ quadratic in v, by a real RNEA pass with gravity off and the
 /// classical accelerations of the contact frames at `a = 0`.
 fn velocity_quadratic(
-    problem: &Problem,
     no_gravity: &Model,
     ws: &mut HessianWorkspace,
-    acc_feet: &[usize],
+    acc_feet: &[(usize, [f64; 6])],
     lambda_dyn: &[f64],
-    lambda_acc: &[f64],
 ) -> f64 {
     let tau = rnea(no_gravity, &mut ws.real, &ws.qr, &ws.vr, &ws.zero_r, &[]);
     let mut q: f64 = tau.iter().zip(lambda_dyn).map(|(t, l)| t * l).sum();
     if !acc_feet.is_empty() {
         forward_kinematics_acceleration(no_gravity, &mut ws.real, &ws.qr, &ws.vr, &ws.zero_r);
-        for (j, &c) in acc_feet.iter().enumerate() {
-            let acc = frame_classical_acceleration(
-                no_gravity,
-                &ws.real,
-                problem.feet[c].frame,
-                ReferenceFrame::LocalWorldAligned,
-            );
-            let lam = &lambda_acc[6 * j..6 * j + 6];
+        for &(frame, lam) in acc_feet {
+            let acc = frame_classical_acceleration(no_gravity, &ws.real, frame, ReferenceFrame::LocalWorldAligned);
             for r in 0..3 {
                 q += lam[r] * acc.lin.0[r] + lam[3 + r] * acc.ang.0[r];
             }

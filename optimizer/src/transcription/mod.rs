@@ -31,7 +31,7 @@ use hessian::{HessianStructure, HessianWorkspace, PointRows};
 
 use crate::collocation::{Layout, defect_rows};
 use crate::ipopt::{EvalResult, NlpProblem, SparsityPattern};
-use crate::problem::Problem;
+use crate::problem::{Edge, Problem};
 
 /// Constraint families, for reporting violations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -244,6 +244,11 @@ impl<'p> Transcription<'p> {
                 self.x_l[w + 2] = c.min_normal_force;
                 self.x_l[w + 5] = -c.max_yaw_moment;
                 self.x_u[w + 5] = c.max_yaw_moment;
+                if pt.edges[k] != Edge::Flat {
+                    // An edge transmits no moment about itself (world y).
+                    self.x_l[w + 4] = 0.0;
+                    self.x_u[w + 4] = 0.0;
+                }
             }
             let d = &pb.domains[pt.domain];
             if pt.last
@@ -331,11 +336,34 @@ impl<'p> Transcription<'p> {
         // velocity rows are nearly dependent on the knots' rows (tried: Ipopt
         // stalls on the degenerate Jacobian). The acceleration rows below
         // keep the foot still between the knots instead.
-        for &c in pt.contacts.iter().filter(|_| contact_rows && !pt.is_mid) {
+        for (k, &c) in pt.contacts.iter().enumerate().filter(|_| contact_rows && !pt.is_mid) {
             let foot = &problem.feet[c];
-            let rows = Self::sole_at_rest(model, data, foot.frame, [dom.footprint_x[c], foot.lane_y, 0.0]);
-            for (i, r) in rows.into_iter().enumerate() {
-                push(r, 0.0, 0.0, if i < 6 { Family::ContactPose } else { Family::ContactVelocity }, out);
+            let edge = pt.edges[k];
+            let target = foot.edge_target(edge, dom.footprint_x[c]);
+            let (rows, n) = Self::contact_at_rest(model, data, pt.frames[k], edge, target);
+            for (i, &r) in rows[..n].iter().enumerate() {
+                push(r, 0.0, 0.0, if i < n / 2 { Family::ContactPose } else { Family::ContactVelocity }, out);
+            }
+            // On an edge, the rest of the sole stays above the ground: the
+            // toe up on the heel (the sole's x axis rising, R₂₀ ≥ 0), the
+            // heel up on the toe.
+            let rot = frame_placement(model, data, pt.frames[k]).rot;
+            match edge {
+                Edge::Flat => {}
+                Edge::Heel => push(rot.0[2][0], 0.0, INF, Family::ContactPose, out),
+                Edge::Toe => push(rot.0[2][0], -INF, 0.0, Family::ContactPose, out),
+            }
+        }
+        // A foot that came off an edge (or landed on its heel) at the end of
+        // the previous domain and rests flat in this one: the previous
+        // domain's last knot holds its edge still, these two rows lay the
+        // sole flat (no pitch, no pitch rate) at this domain's first knot.
+        for k in 0..pt.contacts.len() {
+            if Self::flattens(problem, pt, k) {
+                let x = frame_placement(model, data, pt.frames[k]);
+                let vel = frame_velocity(model, data, pt.frames[k], ReferenceFrame::LocalWorldAligned);
+                push(x.rot.0[2][0], 0.0, 0.0, Family::ContactPose, out);
+                push(vel.ang.0[1], 0.0, 0.0, Family::ContactVelocity, out);
             }
         }
         if let Some(s) = dom.swing {
@@ -352,10 +380,16 @@ impl<'p> Transcription<'p> {
                 push(x.act_point(&corner).0[2], clearance, INF, Family::SwingClearance, out);
             }
             if landing_rows {
-                // Touch-down (2.12f): on the footprint, flat, at rest.
-                let target = [dom.footprint_x[1 - s] + dom.spec.step.unwrap_or(0.0), foot.lane_y, 0.0];
-                for r in Self::sole_at_rest(model, data, foot.frame, target) {
+                // Touch-down (2.12f): on the footprint, flat and at rest, or
+                // its heel edge at rest with the toe up within the range.
+                let edge = dom.spec.landing;
+                let target = foot.edge_target(edge, dom.footprint_x[1 - s] + dom.spec.step.unwrap_or(0.0));
+                let (rows, n) = Self::contact_at_rest(model, data, foot.edge_frame(edge), edge, target);
+                for &r in &rows[..n] {
                     push(r, 0.0, 0.0, Family::Waypoint, out);
+                }
+                if let Some([lo, hi]) = dom.spec.landing_pitch {
+                    push(x.rot.0[2][0], lo.sin(), hi.sin(), Family::Waypoint, out);
                 }
             }
             if Some(p) == Self::mid_domain_point(layout, pt.domain) {
@@ -378,15 +412,39 @@ impl<'p> Transcription<'p> {
         // per domain fixes α; rows at more knots would repeat it (a
         // degenerate Jacobian, on which Ipopt stalls for hundreds of
         // iterations).
-        for c in Self::acceleration_feet(problem, pt) {
-            let acc =
-                frame_classical_acceleration(model, data, problem.feet[c].frame, ReferenceFrame::LocalWorldAligned);
-            for r in 0..3 {
-                push(acc.lin.0[r], 0.0, 0.0, Family::ContactAcceleration, out);
+        for (frame, mask) in Self::acceleration_feet(problem, pt) {
+            let acc = frame_classical_acceleration(model, data, frame, ReferenceFrame::LocalWorldAligned);
+            let comps = [acc.lin.0[0], acc.lin.0[1], acc.lin.0[2], acc.ang.0[0], acc.ang.0[1], acc.ang.0[2]];
+            for (r, &held) in mask.iter().enumerate() {
+                if held {
+                    push(comps[r], 0.0, 0.0, Family::ContactAcceleration, out);
+                }
             }
-            for r in 0..3 {
-                push(acc.ang.0[r], 0.0, 0.0, Family::ContactAcceleration, out);
-            }
+        }
+    }
+
+    /// Whether contact `k` of point `pt` lies flat at the domain's first knot
+    /// after resting on an edge (or landing on its heel) at the end of the
+    /// previous domain.
+    fn flattens(problem: &Problem, pt: &crate::collocation::Point, k: usize) -> bool {
+        if !pt.first || pt.is_mid || pt.domain == 0 || pt.edges[k] != Edge::Flat {
+            return false;
+        }
+        let prev = &problem.domains[pt.domain - 1];
+        let c = pt.contacts[k];
+        match prev.contacts.iter().position(|&b| b == c) {
+            Some(j) => prev.edges[j] != Edge::Flat,
+            None => prev.swing == Some(c) && prev.spec.landing != Edge::Flat,
+        }
+    }
+
+    /// Components of a contact's classical acceleration (linear, angular;
+    /// local-world-aligned) held at zero: all six for a flat sole, all but
+    /// the pitch rate about the edge (world y) for an edge.
+    fn held_components(edge: Edge) -> [bool; 6] {
+        match edge {
+            Edge::Flat => [true; 6],
+            Edge::Heel | Edge::Toe => [true, true, true, true, false, true],
         }
     }
 
@@ -395,38 +453,55 @@ impl<'p> Transcription<'p> {
     /// with `a` fixed (the final standing posture): there `J a = 0` at the
     /// last knot already fixes the free mode, and a second row would repeat
     /// it.
+    ///
+    /// Items: the contact frame and the components held
+    /// ([`Self::held_components`]).
     fn acceleration_feet<'a>(
         problem: &'a Problem,
         pt: &'a crate::collocation::Point,
-    ) -> impl Iterator<Item = usize> + 'a {
+    ) -> impl Iterator<Item = (exo_model::FrameId, [bool; 6])> + 'a {
         let dom = &problem.domains[pt.domain];
         let ends_fixed = pt.domain + 1 == problem.domains.len() && dom.spec.final_posture;
-        pt.contacts.iter().copied().filter(move |_| pt.first && !pt.is_mid && !ends_fixed)
+        let active = pt.first && !pt.is_mid && !ends_fixed;
+        pt.frames.iter().zip(&pt.edges).filter(move |_| active).map(|(&f, &e)| (f, Self::held_components(e)))
     }
 
-    /// The 12 rows of a sole held still on the ground: its origin on
-    /// `target`, flat (`R₂₀ = R₂₁ = 0` and no yaw, `R₁₀ = 0`), and its
-    /// velocity (linear, angular; local-world-aligned) zero.
-    fn sole_at_rest<S: Scalar>(model: &exo_model::Model, data: &Data<S>, frame: usize, target: [f64; 3]) -> [S; 12] {
+    /// Number of contact-acceleration rows of `pt`.
+    fn acceleration_row_count(problem: &Problem, pt: &crate::collocation::Point) -> usize {
+        Self::acceleration_feet(problem, pt).map(|(_, m)| m.iter().filter(|&&h| h).count()).sum()
+    }
+
+    /// The rows of a contact held still on the ground, positions first and
+    /// velocities second (local-world-aligned), in a 12-array with the
+    /// count used:
+    /// - flat (12 rows): the sole origin on `target`, flat (`R₂₀ = R₂₁ = 0`
+    ///   and no yaw, `R₁₀ = 0`), linear and angular velocity zero;
+    /// - on an edge (10 rows): the edge centre on `target`, the edge (the
+    ///   sole's y axis) along the world's y (`R₀₁ = R₂₁ = 0`), the edge
+    ///   centre's velocity and the angular velocity but its pitch rate (about
+    ///   the edge, world y) zero: the foot rolls freely on the edge.
+    fn contact_at_rest<S: Scalar>(
+        model: &exo_model::Model,
+        data: &Data<S>,
+        frame: usize,
+        edge: Edge,
+        target: [f64; 3],
+    ) -> ([S; 12], usize) {
         let x = frame_placement(model, data, frame);
         let vel = frame_velocity(model, data, frame, ReferenceFrame::LocalWorldAligned);
         let rot = &x.rot.0;
         let p = &x.trans.0;
         let (l, w) = (&vel.lin.0, &vel.ang.0);
-        [
-            p[0] - S::c(target[0]),
-            p[1] - S::c(target[1]),
-            p[2] - S::c(target[2]),
-            rot[2][0],
-            rot[2][1],
-            rot[1][0],
-            l[0],
-            l[1],
-            l[2],
-            w[0],
-            w[1],
-            w[2],
-        ]
+        let at = [p[0] - S::c(target[0]), p[1] - S::c(target[1]), p[2] - S::c(target[2])];
+        match edge {
+            Edge::Flat => {
+                ([at[0], at[1], at[2], rot[2][0], rot[2][1], rot[1][0], l[0], l[1], l[2], w[0], w[1], w[2]], 12)
+            }
+            Edge::Heel | Edge::Toe => {
+                let z = S::zero();
+                ([at[0], at[1], at[2], rot[0][1], rot[2][1], l[0], l[1], l[2], w[0], w[2], z, z], 10)
+            }
+        }
     }
 
     /// Which kinematic equality rows point `pt` carries, so that no two
@@ -444,7 +519,7 @@ impl<'p> Transcription<'p> {
             return (false, false);
         }
         let inherited = pt.first && pt.domain > 0;
-        let mirrored = pt.last && dom.spec.cyclic;
+        let mirrored = pt.last && problem.cycle.as_ref().is_some_and(|c| c.end == pt.domain + 1);
         (!inherited && !mirrored, pt.last && dom.swing.is_some() && !mirrored)
     }
 
@@ -471,10 +546,10 @@ impl<'p> Transcription<'p> {
             let a = &x[ia..ia + nv];
             // Dynamics (2.10).
             self.fext.clear();
-            for (k, &c) in pt.contacts.iter().enumerate() {
+            for (k, &frame) in pt.frames.iter().enumerate() {
                 let w = &x[l.wrench(p, k)..l.wrench(p, k) + 6];
                 self.fext.push(ExternalWrench {
-                    frame: pb.feet[c].frame,
+                    frame,
                     wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
                 });
             }
@@ -502,8 +577,8 @@ impl<'p> Transcription<'p> {
                         e.jac(r0 + r, it + r - 6, -1.0);
                     }
                 }
-                for (k, &c) in pt.contacts.iter().enumerate() {
-                    let jc = frame_jacobian(model, &mut self.data, pb.feet[c].frame, ReferenceFrame::LocalWorldAligned);
+                for (k, &frame) in pt.frames.iter().enumerate() {
+                    let jc = frame_jacobian(model, &mut self.data, frame, ReferenceFrame::LocalWorldAligned);
                     let w = l.wrench(p, k);
                     for r in 0..nv {
                         for i in 0..6 {
@@ -518,7 +593,7 @@ impl<'p> Transcription<'p> {
             let mut meta = Vec::new();
             Self::kinematic_rows(pb, l, p, &mut self.data, q, v, a, true, &mut kin, want_meta.then_some(&mut meta));
             let k0 = e.row;
-            let n_acc = 6 * Self::acceleration_feet(pb, pt).count();
+            let n_acc = Self::acceleration_row_count(pb, pt);
             if want_meta {
                 self.point_rows.push(PointRows { dynamics: r0, kinematic: k0, n_kinematic: kin.len() });
             }
@@ -581,8 +656,8 @@ impl<'p> Transcription<'p> {
                     continue; // unloaded foot: its wrench is fixed to zero
                 }
                 let w = &x[w0..w0 + 6];
-                let rows = Self::wrench_rows(pb, foot);
-                for (coef, fam) in rows {
+                let (rows, n) = Self::wrench_rows(pb, foot, pt.edges[k]);
+                for &(coef, fam) in &rows[..n] {
                     let val: f64 = coef.iter().zip(w).map(|(a, b)| a * b).sum();
                     let r = e.row(val, -INF, 0.0, fam);
                     if jac {
@@ -664,9 +739,10 @@ impl<'p> Transcription<'p> {
                 let cols0 = ends.map(|p| l.wrench(p, k));
                 let c1: [f64; 6] =
                     std::array::from_fn(|i| control.iter().zip(&cols0).map(|(c, &col)| c * x[col + i]).sum());
-                let rows = Self::wrench_rows(pb, foot).map(|(coef, _)| (coef, -INF, 0.0));
+                let (rows, n) = Self::wrench_rows(pb, foot, l.points[pm].edges[k]);
+                let rows = rows[..n].iter().map(|&(coef, _)| (coef, -INF, 0.0));
                 let yaw_row = ([0.0, 0.0, 0.0, 0.0, 0.0, 1.0], -yaw, yaw);
-                for (coef, lo, hi) in rows.into_iter().chain(std::iter::once(yaw_row)) {
+                for (coef, lo, hi) in rows.chain(std::iter::once(yaw_row)) {
                     let val: f64 = coef.iter().zip(&c1).map(|(a, b)| a * b).sum();
                     let r = e.row(val, lo, hi, Family::BetweenPoints);
                     if jac {
@@ -691,16 +767,15 @@ impl<'p> Transcription<'p> {
                 }
             }
         }
-        // Periodicity (2.12e): end = mirror(start) moved forward by the step.
-        for (j, d) in pb.domains.iter().enumerate() {
-            if !d.spec.cyclic {
-                continue;
-            }
-            let (pf, plast) = l.domain_ends[j];
+        // Periodicity (2.12e) of the cycle: its end state is the mirror
+        // image of its start state moved forward by the step.
+        if let Some(cycle) = pb.cycle.clone() {
+            let (pf, plast) = (l.domain_ends[cycle.start].0, l.domain_ends[cycle.end - 1].1);
+            let step = pb.cycle_step();
             let sym = &pb.symmetry;
             for block in [0usize, nq] {
                 for i in 0..nq {
-                    let shift = if block == 0 && i == 0 { d.spec.step.unwrap_or(0.0) } else { 0.0 };
+                    let shift = if block == 0 && i == 0 { step } else { 0.0 };
                     let (cl, cf) = (l.q(plast) + block + i, l.q(pf) + block + sym.perm[i]);
                     let r = e.row(x[cl] - sym.sign[i] * x[cf] - shift, 0.0, 0.0, Family::Periodicity);
                     if jac {
@@ -712,28 +787,33 @@ impl<'p> Transcription<'p> {
         }
     }
 
-    /// The wrench inequalities of a flat contact, linear since the sole is
-    /// held flat (its axes are the world's): each row is
-    /// `(coefficients on fx, fy, fz, nx, ny, nz) · w ≤ 0`. The friction
-    /// pyramid inscribed in the cone of μ, and the CoP inside the sole
-    /// shrunk by the margin (2.12b).
-    fn wrench_rows(problem: &Problem, foot: usize) -> [([f64; 6], Family); 8] {
+    /// The wrench inequalities of a contact, linear in its wrench (force
+    /// and moment at the contact frame, world axes): the ground is the plane
+    /// z = 0 and a contact's frame is held flat, or its edge along the
+    /// world's y. Each row is `(coefficients on fx, fy, fz, nx, ny, nz) ·
+    /// w ≤ 0`, in an 8-array with the count used: the friction pyramid
+    /// inscribed in the cone of μ, and the CoP (2.12b) inside the sole
+    /// shrunk by the margin (flat, 8 rows) or on the edge segment shrunk by
+    /// the lateral margin (edge, 6 rows; its moment about the edge, n_y, is
+    /// zero by a variable bound).
+    fn wrench_rows(problem: &Problem, foot: usize, edge: Edge) -> ([([f64; 6], Family); 8], usize) {
         let c = &problem.spec.contact;
         let f = &problem.feet[foot];
         let mu = c.mu / std::f64::consts::SQRT_2;
         let lx = f.length / 2.0 - c.cop_margin[0];
         let ly = f.width / 2.0 - c.cop_margin[1];
-        [
+        let rows = [
             ([1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
             ([-1.0, 0.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
             ([0.0, 1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
             ([0.0, -1.0, -mu, 0.0, 0.0, 0.0], Family::Friction),
-            // CoP x = −n_y / f_z ∈ [−lx, lx]; CoP y = n_x / f_z ∈ [−ly, ly].
-            ([0.0, 0.0, -lx, 0.0, -1.0, 0.0], Family::CenterOfPressure),
-            ([0.0, 0.0, -lx, 0.0, 1.0, 0.0], Family::CenterOfPressure),
+            // CoP y = n_x / f_z ∈ [−ly, ly]; CoP x = −n_y / f_z ∈ [−lx, lx].
             ([0.0, 0.0, -ly, 1.0, 0.0, 0.0], Family::CenterOfPressure),
             ([0.0, 0.0, -ly, -1.0, 0.0, 0.0], Family::CenterOfPressure),
-        ]
+            ([0.0, 0.0, -lx, 0.0, -1.0, 0.0], Family::CenterOfPressure),
+            ([0.0, 0.0, -lx, 0.0, 1.0, 0.0], Family::CenterOfPressure),
+        ];
+        (rows, if edge == Edge::Flat { 8 } else { 6 })
     }
 
     /// Value of the running cost.
