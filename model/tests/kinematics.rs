@@ -256,3 +256,36 @@ fn mirroring_a_configuration_mirrors_com_and_feet() {
         }
     }
 }
+
+#[test]
+fn an_added_frame_moves_with_its_body_at_its_offset() {
+    let mut model = biped();
+    let on = model.frames.len() - 1;
+    let mut offset = spatial::Transform::identity();
+    offset.trans = Vec3([0.15, -0.02, 0.01]);
+    offset.rot = Mat3::from_rpy(0.1, -0.2, 0.3);
+    let added = model.add_frame("tip", on, offset).unwrap();
+    assert_eq!(model.frame_id("tip"), Some(added));
+    assert!(model.add_frame("tip", on, offset).is_none(), "a second frame of the same name");
+    assert!(model.add_frame("other", model.frames.len() + 3, offset).is_none(), "no such frame");
+    let mut data = Data::new(&model);
+    let mut rng = Rng::new(77);
+    for _ in 0..5 {
+        let q = random_q(&model, &mut rng);
+        let v = rng.vec(model.nv(), 1.0);
+        forward_kinematics_velocity(&model, &mut data, &q, &v);
+        // Placement: the parent frame's composed with the offset.
+        let (xp, xa) = (frame_placement(&model, &data, on), frame_placement(&model, &data, added));
+        let expect = xp.compose(&offset);
+        assert!(max_abs_diff(&expect.trans.0, &xa.trans.0) < 1e-12);
+        for r in 0..3 {
+            assert!(max_abs_diff(&expect.rot.0[r], &xa.rot.0[r]) < 1e-12);
+        }
+        // Velocity of a point of the same rigid body: v_a = v_p + ω × (p_a − p_p).
+        let vp = frame_velocity(&model, &data, on, ReferenceFrame::LocalWorldAligned);
+        let va = frame_velocity(&model, &data, added, ReferenceFrame::LocalWorldAligned);
+        let lever = xa.trans - xp.trans;
+        let expect_v = vp.lin + vp.ang.cross(&lever);
+        assert!(max_abs_diff(&expect_v.0, &va.lin.0) < 1e-12 && max_abs_diff(&vp.ang.0, &va.ang.0) < 1e-12);
+    }
+}

@@ -453,7 +453,7 @@ impl Checker<'_> {
                 for r in 0..2 {
                     let e = cop[r].abs() - half[r];
                     self.record(Fam::Cop, p, e, || {
-                        format!("{name} CoP {} = {:.4} m in the sole (box ±{:.3} m)", axes[r], cop[r], half[r])
+                        format!("{name} {at} CoP {} = {:.4} m (box ±{:.3} m)", axes[r], cop[r], half[r])
                     })?;
                 }
             } else {

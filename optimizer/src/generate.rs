@@ -38,7 +38,18 @@ pub fn solve<'p>(
     let start = Instant::now();
     let mut nlp = Transcription::new(problem);
     if let Some(art) = warm_start {
-        nlp.x0 = warm_start_from(&nlp.layout, art)?;
+        nlp.x0 = if same_transcription(&nlp.layout, art) {
+            warm_start_from(&nlp.layout, art)?
+        } else {
+            let (x, resampled) = warm_start_resampled(problem, &nlp.layout, &nlp.x0, art);
+            if !quiet {
+                eprintln!(
+                    "exo-opt: warm start resampled from the artifact's domains {}; the others from the initial guess",
+                    if resampled.is_empty() { "(none by the same name)".to_owned() } else { resampled.join(", ") }
+                );
+            }
+            x
+        };
     }
     let size = NlpSize {
         variables: nlp.layout.n,
@@ -61,11 +72,12 @@ pub fn solve<'p>(
         );
     }
     let mut settings = problem.ipopt.clone();
-    if warm_start.is_some() {
+    if warm_start.is_some_and(|art| same_transcription(&nlp.layout, art)) {
         // Start the barrier near convergence and leave the warm start where
         // it is (Ipopt's defaults push it 1 % into the interior and restart
         // μ at 0.1, which undoes most of the warm start); options given in
-        // the problem file win.
+        // the problem file win. A resampled warm start (another gait) is
+        // not near convergence and starts with the problem's settings.
         for (name, value) in [("mu_init", 1e-5), ("bound_push", 1e-6), ("bound_frac", 1e-6)] {
             settings.options.entry(name.to_owned()).or_insert(crate::ipopt::OptionValue::Num(value));
         }
@@ -249,6 +261,61 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
         actuated: model.actuated().map(|j| j.idx).collect(),
         contact_frames: pb.feet.iter().map(|f| model.frames[f.frame].name.clone()).collect(),
     }
+}
+
+/// Whether `art` has the knots of `layout` (same domains, intervals and
+/// method, at the same fractions of their domains).
+fn same_transcription(layout: &crate::collocation::Layout, art: &exo_model::artifact::Artifact) -> bool {
+    art.knots.len() == layout.points.len()
+        && art.header.nv == layout.nv
+        && art.domains.len() == layout.duration_var.len()
+        && layout.points.iter().zip(&art.knots).all(|(pt, k)| {
+            pt.domain == k.domain as usize && pt.is_mid == k.is_midpoint && pt.contacts.len() == k.wrenches.len()
+        })
+}
+
+/// A warm start from an artifact of another transcription (another gait,
+/// other meshes): each domain of `layout` with a domain of the same name in
+/// the artifact takes its joint trajectories, base height and orientation,
+/// torques and (when the contacts are the same) wrenches, sampled at the
+/// same fractions of the domain; the base's forward position and velocity
+/// and every other domain come from `guess` (the kinematic initial guess),
+/// since the footprints differ. Returns the names of the domains taken.
+pub fn warm_start_resampled(
+    problem: &Problem,
+    layout: &crate::collocation::Layout,
+    guess: &[f64],
+    art: &exo_model::artifact::Artifact,
+) -> (Vec<f64>, Vec<String>) {
+    let mut x = guess.to_vec();
+    let mut taken = Vec::new();
+    let mut sample = exo_model::artifact::Sample::for_artifact(art);
+    let model = &problem.model;
+    for (j, d) in problem.domains.iter().enumerate() {
+        let Some(ad) = art.domains.iter().position(|a| a.name == d.spec.name) else { continue };
+        let dom = &art.domains[ad];
+        let same_contacts = dom.contacts.len() == d.contacts.len()
+            && dom.contacts.iter().zip(&d.contacts).all(|(c, &f)| c.frame == model.frames[problem.feet[f].frame].name);
+        let (a, b) = layout.domain_ends[j];
+        let (t0, t1) = (layout.points[a].t, layout.points[b].t);
+        for p in a..=b {
+            let frac = (layout.points[p].t - t0) / (t1 - t0).max(1e-12);
+            art.sample_domain_into(ad, dom.t_start + frac * dom.duration, &mut sample);
+            let (iq, iv, ia) = (layout.q(p), layout.v(p), layout.a(p));
+            // All but the base's forward coordinate (index 0).
+            x[iq + 1..iq + layout.nq].copy_from_slice(&sample.q[1..]);
+            x[iv + 1..iv + layout.nv].copy_from_slice(&sample.v[1..]);
+            x[ia + 1..ia + layout.nv].copy_from_slice(&sample.a[1..]);
+            x[layout.tau(p)..layout.tau(p) + layout.nu].copy_from_slice(&sample.tau);
+            if same_contacts {
+                for (k, w) in sample.wrenches.iter().enumerate() {
+                    x[layout.wrench(p, k)..layout.wrench(p, k) + 6].copy_from_slice(w);
+                }
+            }
+        }
+        taken.push(d.spec.name.clone());
+    }
+    (x, taken)
 }
 
 /// The variable vector of `layout` taken from an artifact of the same

@@ -2,9 +2,9 @@
 //!
 //! | file | what | thesis |
 //! |---|---|---|
-//! | `com_cop_dcm_xy.png` | CoM c (2.7), CoP p (2.9), DCM ξ (2.8) in the horizontal plane, with the support polygon of each domain | Figure 2.4 |
-//! | `com_cop_dcm_time.png` | their x and y over time, domain boundaries marked, support polygon bounds | Figure 2.4 |
-//! | `swing_foot.png` | the swing-foot sole in the XZ plane at several instants of each single-support domain | Figure 2.6 |
+//! | `com_cop_dcm_xy.png` | CoM c (2.7), CoP p (2.9), DCM ξ (2.8) in the horizontal plane, with the support polygon of each domain | Figures 2.4, 2.7 |
+//! | `com_cop_dcm_time.png` | their x and y over time, domain boundaries marked, support polygon bounds | Figures 2.4, 2.7 |
+//! | `swing_foot.png` | the swing-foot sole in the XZ plane at several instants of each single-support domain, lumped with the neighbouring domains where that foot rolls on an edge (foot-rolling: CD-CS-CD) | Figure 2.6 |
 //! | `joints.png` | actuated joint angles over time, one panel per leg | (2.1) |
 //! | `torques.png` | actuated joint torques τ (2.6) over time, one panel per leg | (2.6) |
 //!
@@ -21,7 +21,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use exo_model::artifact::{Artifact, Sample};
+use exo_model::artifact::{Artifact, ContactKind, Sample};
 use exo_model::{BaseKind, Data, Model, forward_kinematics, frame_placement, parse_urdf};
 use exo_plot::{Panel, RGBColor, Series, colors, write_png_atomic};
 use thiserror::Error;
@@ -107,6 +107,13 @@ fn boundaries(artifact: &Artifact) -> Vec<Series> {
 }
 
 /// The domain names in order, for titles (abridged past 10 domains).
+/// The thesis figure of the CoM, CoP and DCM of this kind of gait: 2.7 for
+/// a foot-rolling gait (edge contacts), 2.4 for a flat-foot one.
+fn com_figure(artifact: &Artifact) -> &'static str {
+    let rolling = artifact.domains.iter().flat_map(|d| &d.contacts).any(|c| c.kind != ContactKind::Flat);
+    if rolling { "Fig. 2.7" } else { "Fig. 2.4" }
+}
+
 fn domain_list(artifact: &Artifact) -> String {
     let names: Vec<&str> = artifact.domains.iter().map(|d| d.name.as_str()).collect();
     if names.len() <= 10 {
@@ -149,7 +156,11 @@ fn xy_panel(artifact: &Artifact, samples: &[Sample]) -> Panel {
     // Equal scales: the chart area is about 1120 × 700 px.
     series.push(exo_plot::equal_aspect(&series, 1120.0 / 700.0));
     Panel {
-        title: format!("CoM, CoP and DCM in the horizontal plane (thesis Fig. 2.4): {}", artifact.header.problem_name),
+        title: format!(
+            "CoM, CoP and DCM in the horizontal plane (thesis {}): {}",
+            com_figure(artifact),
+            artifact.header.problem_name
+        ),
         x_label: "x (m)".into(),
         y_label: "y (m)".into(),
         y_range: None,
@@ -198,7 +209,11 @@ fn time_panels(artifact: &Artifact, samples: &[Sample]) -> Vec<Panel> {
                 dashed: true,
             });
             Panel {
-                title: format!("CoM, CoP and DCM along {name} (thesis Fig. 2.4); domains {}", domain_list(artifact)),
+                title: format!(
+                    "CoM, CoP and DCM along {name} (thesis {}); domains {}",
+                    com_figure(artifact),
+                    domain_list(artifact)
+                ),
                 x_label: "time (s)".into(),
                 y_label: format!("{name} (m)"),
                 y_range: None,
@@ -338,13 +353,29 @@ fn swing_panels(artifact: &Artifact, kin: &SoleKinematics) -> Vec<Panel> {
     let mut data = Data::new(&kin.model);
     let mut s = Sample::for_artifact(artifact);
     let mut panels = Vec::new();
-    let single: Vec<_> = artifact.domains.iter().filter(|d| d.contacts.len() == 1).collect();
-    for d in single.iter().take(MAX_SWING_PANELS) {
+    let single: Vec<usize> = (0..artifact.domains.len()).filter(|&j| artifact.domains[j].contacts.len() == 1).collect();
+    for &j in single.iter().take(MAX_SWING_PANELS) {
+        let d = &artifact.domains[j];
         let swing = (0..artifact.contact_frames.len())
             .filter(|&c| d.contacts.iter().all(|k| k.frame != artifact.contact_frames[c]));
         for c in swing {
             let frame = &artifact.contact_frames[c];
-            let (t0, t1) = (d.t_start, d.t_start + d.duration);
+            // The swing, lumped with the neighbouring domains in which the
+            // foot rolls on an edge (toe-off before, heel-strike after: the
+            // CD-CS-CD of thesis Fig. 2.6 right).
+            let rolls = |k: usize| {
+                artifact.domains[k]
+                    .contacts
+                    .iter()
+                    .any(|ct| ct.frame == *frame && matches!(ct.kind, ContactKind::HeelEdge | ContactKind::ToeEdge))
+            };
+            let first = if j > 0 && rolls(j - 1) { j - 1 } else { j };
+            let last = if j + 1 < artifact.domains.len() && rolls(j + 1) { j + 1 } else { j };
+            let (t0, t1) = (artifact.domains[first].t_start, {
+                let e = &artifact.domains[last];
+                e.t_start + e.duration
+            });
+            let names = artifact.domains[first..=last].iter().map(|e| e.name.as_str()).collect::<Vec<_>>().join("-");
             let mut series = vec![Series::HLine { label: "ground z = 0".into(), y: 0.0, color: colors::BLACK }];
             let path = (0..=200)
                 .map(|i| {
@@ -370,7 +401,7 @@ fn swing_panels(artifact: &Artifact, kin: &SoleKinematics) -> Vec<Panel> {
                 series.push(line(format!("{what} at t = {t:.3} s"), vec![a, b], color));
             }
             panels.push(Panel {
-                title: format!("Swing foot {frame} in {} ({t0:.3}–{t1:.3} s), XZ plane (thesis Fig. 2.6)", d.name),
+                title: format!("Swing foot {frame} in {names} ({t0:.3}–{t1:.3} s), XZ plane (thesis Fig. 2.6)"),
                 x_label: "x (m)".into(),
                 y_label: "z (m)".into(),
                 y_range: None,

@@ -417,3 +417,39 @@ fn an_invalid_embedded_problem_or_a_nan_is_an_error_naming_the_artifact() {
     let err = check_named(&art, "other.exotraj", &CheckSettings::default()).unwrap_err();
     assert!(matches!(err, CheckError::Mismatch { .. }) && err.to_string().contains("other.exotraj"), "{err}");
 }
+
+/// The committed foot-rolling gait (edge contacts in CD and STOPCD).
+fn footrolling() -> Artifact {
+    Artifact::read(root().join("generated/footrolling.bin")).unwrap()
+}
+
+#[test]
+fn a_contact_kind_other_than_the_problems_is_a_mismatch() {
+    let mut art = footrolling();
+    let cd = art.domains.iter().position(|d| d.name == "CD").unwrap();
+    assert!(art.domains[cd].contacts.iter().any(|c| c.kind == ContactKind::HeelEdge));
+    for c in &mut art.domains[cd].contacts {
+        c.kind = ContactKind::Flat;
+    }
+    let err = check(&art, &CheckSettings::default()).unwrap_err();
+    assert!(matches!(err, CheckError::Mismatch { .. }), "{err}");
+    assert!(err.to_string().contains("domain `CD`") && err.to_string().contains("Toe in the problem"), "{err}");
+}
+
+#[test]
+fn a_moment_about_a_rolling_edge_breaks_the_cop_on_that_edge() {
+    // An edge cannot resist a moment about itself: 10 N·m about the
+    // heel edge of CD's leading foot moves its CoP off the edge by
+    // −n_y / f_z, 1 to 2 cm at the 500–1300 N it carries.
+    let mut art = footrolling();
+    let cd = art.domains.iter().position(|d| d.name == "CD").unwrap();
+    let heel = art.domains[cd].contacts.iter().position(|c| c.kind == ContactKind::HeelEdge).unwrap();
+    assert_eq!(check(&art, &CheckSettings::default()).unwrap().failing().len(), 0);
+    for k in art.knots.iter_mut().filter(|k| k.domain as usize == cd) {
+        k.wrenches[heel][4] += 10.0;
+    }
+    let r = check(&art, &CheckSettings::default()).unwrap();
+    let f = r.family("cop").unwrap();
+    assert!(r.failing().contains(&"cop") && f.detail.contains("heel edge CoP x"), "{}", r.to_text());
+    assert!(f.max > 0.005 && f.max < 0.03, "{}", r.to_text());
+}

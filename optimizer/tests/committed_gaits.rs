@@ -1,6 +1,7 @@
-//! Regression of the committed flat-foot gait (`generated/flatfoot.bin`):
-//! it passes the independent check, and solving `problems/flatfoot.toml`
-//! again from scratch gives a feasible gait with the same objective.
+//! Regression of the committed gaits (`generated/flatfoot.bin`,
+//! `generated/footrolling.bin`): each passes the independent check, and
+//! solving its problem again from scratch gives a feasible gait with the
+//! same objective and the same knots.
 
 use std::path::PathBuf;
 
@@ -18,15 +19,15 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-#[test]
-fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
-    let problem = Problem::load(&root().join("problems/flatfoot.toml")).unwrap();
-    let committed = Artifact::read_for_model(root().join("generated/flatfoot.bin"), problem.urdf_text.as_bytes())
-        .expect("generated/flatfoot.bin is readable and matches the reference model");
+fn regenerates(name: &str) {
+    let problem = Problem::load(&root().join(format!("problems/{name}.toml"))).unwrap();
+    let committed =
+        Artifact::read_for_model(root().join(format!("generated/{name}.bin")), problem.urdf_text.as_bytes())
+            .unwrap_or_else(|e| panic!("generated/{name}.bin is not readable for the reference model: {e}"));
     assert_eq!(
         committed.problem_toml, problem.text,
-        "generated/flatfoot.bin was generated from another problems/flatfoot.toml: regenerate it \
-         (exo-opt generate problems/flatfoot.toml)"
+        "generated/{name}.bin was generated from another problems/{name}.toml: regenerate it \
+         (exo-opt generate problems/{name}.toml)"
     );
     let report = check(&committed, &CheckSettings::default()).unwrap();
     assert!(report.feasible, "{}", report.to_text());
@@ -46,4 +47,14 @@ fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
         .flat_map(|(x, y)| x.q.iter().zip(&y.q).map(|(a, b)| (a - b).abs()))
         .fold(0.0, f64::max);
     assert!(worst_q < 1e-3, "largest joint or base coordinate difference {worst_q}");
+}
+
+#[test]
+fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
+    regenerates("flatfoot");
+}
+
+#[test]
+fn committed_footrolling_is_feasible_and_regenerates_with_the_same_objective() {
+    regenerates("footrolling");
 }
