@@ -34,6 +34,17 @@ fn footrolling_small() -> Problem {
     Problem::parse(text, &path).unwrap()
 }
 
+/// `m` multipliers uniform in [−0.5, 0.5), reproducibly from `seed`.
+fn random_multipliers(m: usize, seed: u64) -> Vec<f64> {
+    let mut s = seed;
+    (0..m)
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        })
+        .collect()
+}
+
 fn perturbed_guess(nlp: &Transcription<'_>) -> Vec<f64> {
     // A point away from the guess's symmetries, inside the bounds.
     let mut x = nlp.x0.clone();
@@ -69,13 +80,7 @@ fn edge_contact_derivatives_match_finite_differences() {
     let check = check_derivatives(&mut nlp, &x, 1e-6).unwrap();
     let j = check.jacobian.as_ref().unwrap();
     assert!(j.error < 1e-4, "worst Jacobian entry {j:?}");
-    let mut s: u64 = 4242;
-    let lambda: Vec<f64> = (0..nlp.m())
-        .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        })
-        .collect();
+    let lambda = random_multipliers(nlp.m(), 4242);
     let worst = exo_opt::ipopt::check_hessian(&mut nlp, &x, 0.7, &lambda, 1e-5).unwrap().unwrap();
     assert!(worst.error < 1e-4, "worst Hessian entry {worst:?}");
 }
@@ -140,13 +145,7 @@ fn hessian_matches_finite_differences_of_the_jacobian() {
     let pb = flatfoot_small("hermite-simpson");
     let mut nlp = Transcription::new(&pb);
     let x = nlp.to_scaled(&perturbed_guess(&nlp));
-    let mut s: u64 = 987;
-    let lambda: Vec<f64> = (0..nlp.m())
-        .map(|_| {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        })
-        .collect();
+    let lambda = random_multipliers(nlp.m(), 987);
     let worst = exo_opt::ipopt::check_hessian(&mut nlp, &x, 0.7, &lambda, 1e-5).unwrap().unwrap();
     assert!(worst.error < 1e-4, "worst Hessian entry {worst:?}");
     assert!(nlp.hessian_nnz() > 0);
