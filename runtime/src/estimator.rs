@@ -10,18 +10,27 @@
 //!    sensors in the base frame;
 //! 3. base orientation `R_base = R_imu · (base_R_imu)ᵀ` (roll and pitch from the IMU's gravity
 //!    reference; yaw per [`YawSource`]);
-//! 4. base position from the support foot, assumed flat and still at its anchor (its footprint):
-//!    `p_base = p_anchor − R_base · base_p_sole`;
+//! 4. base position from the support foot's contact point, assumed still at its anchor (its
+//!    footprint): `p_base = p_anchor − R_base · base_p_contact`. The contact point is given in
+//!    the sole frame: the sole origin for a flat foot, the centre of the heel or toe edge for a
+//!    foot rolling on it (thesis §2.2.3: the edge is still, the foot pitches about it; the pitch
+//!    comes from the IMU and the encoders like every other angle);
 //! 5. base angular velocity from the gyro, `ω = R_imu ω_imu`, and linear velocity from the
-//!    zero-velocity constraint of the support sole, `J_lin v = 0` solved for `ṗ_base` given the
-//!    joint velocities and the rpy rates, optionally low-pass filtered;
+//!    zero-velocity constraint of the contact point, `(J_lin + [J_ang] × r) v = 0` with
+//!    `r = R_sole p_contact` (the point's velocity `v_sole + ω_sole × r`), solved for `ṗ_base`
+//!    given the joint velocities and the rpy rates, optionally low-pass filtered;
 //! 6. CoM, CoM velocity (exo-model), DCM `ξ = c + ċ / ω`, `ω = √(g / (c_z − ground))` (2.8);
 //! 7. CoP per foot and total, `p = Σ pᵢ fᵢ / Σ fᵢ` over the sensors of the loaded feet (2.9),
-//!    sensor positions by forward kinematics at the estimated configuration.
+//!    sensor positions by forward kinematics at the estimated configuration. The single-axis
+//!    sensors measure along the sole normal: on a foot rolling on an edge (tilted sole) each
+//!    foot's CoP is still its contact point, but the total weights the feet by their normal
+//!    rather than vertical forces (docs/estimator.md: weighting by `Σ fᵢ / n_z` was measured
+//!    closer to the truth and left out).
 //!
-//! When the support foot changes, the new support foot's anchor is its current estimated pose
-//! (position, and yaw), so the estimate is continuous; only its height is projected on the ground
-//! plane ([`EstimatorSettings::ground_height`]), which keeps the height from drifting.
+//! When the support foot or its contact point changes, the new contact point's anchor is its
+//! current estimated position (and the sole's yaw), so the estimate is continuous; only its
+//! height is projected on the ground plane ([`EstimatorSettings::ground_height`]), which keeps
+//! the height from drifting.
 //!
 //! Work per tick is bounded (three kinematic passes, one Jacobian, fixed loops) and
 //! [`Estimator::update`] does not allocate: every buffer lives in the estimator.
@@ -55,6 +64,9 @@ pub enum EstimatorError {
     /// The support foot index is not one of the feet.
     #[error("support foot {support} out of range ({n_feet} feet)")]
     Support { support: usize, n_feet: usize },
+    /// The support contact point (sole frame) is not finite.
+    #[error("support contact point {0:?} (sole frame) is not finite")]
+    SupportPoint([f64; 3]),
 }
 
 /// Where the base yaw comes from.
@@ -117,12 +129,15 @@ impl EstimatorSettings {
     }
 }
 
-/// A support foot's anchor: the footprint the sole is assumed flat and still on.
+/// A support foot's anchor: where its contact point is assumed still — the footprint of a flat
+/// sole, or the edge line a rolling foot pitches about (thesis §2.2.3).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Footprint {
-    /// Position of the sole frame origin (world, m).
+    /// Position of the contact point (world, m): the sole frame origin for a flat contact, the
+    /// centre of the edge for an edge contact.
     pub position: [f64; 3],
-    /// Yaw of the sole frame (rad).
+    /// Yaw of the sole frame (rad); an edge contact keeps it too (the edge stays horizontal
+    /// with a fixed yaw).
     pub yaw: f64,
 }
 
@@ -149,8 +164,10 @@ pub struct Estimate {
     pub v: Vec<f64>,
     /// Base angular velocity (world axes, rad/s), from the gyro.
     pub base_angular_velocity: [f64; 3],
-    /// The support foot of this tick and its anchor.
+    /// The support foot of this tick, its contact point (sole frame, m) and the anchor of that
+    /// point.
     pub support: usize,
+    pub support_point: [f64; 3],
     pub anchor: Footprint,
     /// Centre of mass (2.7) and its velocity.
     pub com: [f64; 3],
@@ -184,7 +201,8 @@ pub struct Estimator {
     q: Vec<f64>,
     v: Vec<f64>,
     estimate: Estimate,
-    anchor: Option<(usize, Footprint)>,
+    /// The support foot, its contact point (sole frame) and the point's anchor.
+    anchor: Option<(usize, [f64; 3], Footprint)>,
     /// Whether an update succeeded since the construction or [`Estimator::reset`].
     initialized: bool,
     last_time: f64,
@@ -270,6 +288,7 @@ impl Estimator {
             v: vec![0.0; model.nv()],
             base_angular_velocity: [0.0; 3],
             support: 0,
+            support_point: [0.0; 3],
             anchor: Footprint { position: [0.0; 3], yaw: 0.0 },
             com: [0.0; 3],
             com_velocity: [0.0; 3],
@@ -303,21 +322,32 @@ impl Estimator {
     pub fn estimate(&self) -> &Estimate {
         &self.estimate
     }
-    /// The current support foot and its anchor, if any.
+    /// The current support foot and its anchor (of the sole origin, or of the contact point of
+    /// the last [`Estimator::update_at`]), if any.
     pub fn anchor(&self) -> Option<(usize, Footprint)> {
-        self.anchor
+        self.anchor.map(|(foot, _, a)| (foot, a))
     }
 
-    /// Sets the anchor of `foot` (the next update with this support foot uses it; an update
-    /// with another support foot re-anchors that one at its estimated pose).
+    /// Sets the anchor of `foot`'s sole origin (the next [`Estimator::update`] with this support
+    /// foot uses it; an update with another support foot or contact point re-anchors that one
+    /// at its estimated position).
     pub fn set_anchor(&mut self, foot: usize, footprint: Footprint) -> Result<(), EstimatorError> {
+        self.set_anchor_at(foot, [0.0; 3], footprint)
+    }
+
+    /// Sets the anchor of the contact point `point` (sole frame, m; see
+    /// [`Estimator::update_at`]) of `foot`.
+    pub fn set_anchor_at(&mut self, foot: usize, point: [f64; 3], footprint: Footprint) -> Result<(), EstimatorError> {
         if foot >= self.feet.len() {
             return Err(EstimatorError::Support { support: foot, n_feet: self.feet.len() });
+        }
+        if point.iter().any(|x| !x.is_finite()) {
+            return Err(EstimatorError::SupportPoint(point));
         }
         if footprint.position.iter().chain([&footprint.yaw]).any(|x| !x.is_finite()) {
             return Err(EstimatorError::Settings("non-finite footprint".into()));
         }
-        self.anchor = Some((foot, footprint));
+        self.anchor = Some((foot, point, footprint));
         Ok(())
     }
 
@@ -327,13 +357,15 @@ impl Estimator {
         self.initialized = false;
     }
 
-    /// Base orientation and position given the support sole's anchor and its placement in the
-    /// base (`base_sole`), from the IMU's base orientation `r_base_imu` (rpy `rpy_imu`): the yaw
-    /// per [`YawSource`], then `p_base = p_anchor − R_base base_p_sole`.
+    /// Base orientation and position given the anchor of the support contact point `point`
+    /// (sole frame) and the sole's placement in the base (`base_sole`), from the IMU's base
+    /// orientation `r_base_imu` (rpy `rpy_imu`): the yaw per [`YawSource`], then
+    /// `p_base = p_anchor − R_base base_p_contact`.
     fn base_pose(
         &self,
         anchor: &Footprint,
         base_sole: &exo_model::spatial::Transform<f64>,
+        point: [f64; 3],
         r_base_imu: &Mat3<f64>,
         rpy_imu: [f64; 3],
     ) -> (Mat3<f64>, Vec3<f64>) {
@@ -346,7 +378,7 @@ impl Estimator {
                 Mat3::from_rpy(rpy_imu[0], rpy_imu[1], yaw)
             }
         };
-        let p_base = vec3(anchor.position) - r_base.mul_vec(&base_sole.trans);
+        let p_base = vec3(anchor.position) - r_base.mul_vec(&base_sole.act_point(&vec3(point)));
         (r_base, p_base)
     }
 
@@ -386,9 +418,27 @@ impl Estimator {
 
     /// One tick: the estimate from the sensor readings and the support foot (an index in
     /// [`EstimatorSettings::feet`], the foot assumed flat and still on the ground). Does not
-    /// allocate. On error the previous estimate is kept.
+    /// allocate. On error the previous estimate is kept. The same as [`Estimator::update_at`]
+    /// at the sole origin.
     pub fn update(&mut self, sensors: &SensorReadings, support: usize) -> Result<&Estimate, EstimatorError> {
+        self.update_at(sensors, support, [0.0; 3])
+    }
+
+    /// One tick with the support foot's contact point `point` (sole frame, m) assumed still: the
+    /// sole origin `[0, 0, 0]` for a flat foot, the centre of its heel edge `[−l/2, 0, 0]` or
+    /// toe edge `[l/2, 0, 0]` for a foot rolling on it (thesis §2.2.3, `playback::contact_point`).
+    /// Changing the point (or the foot) re-anchors, continuously. Does not allocate. On error
+    /// the previous estimate is kept.
+    pub fn update_at(
+        &mut self,
+        sensors: &SensorReadings,
+        support: usize,
+        point: [f64; 3],
+    ) -> Result<&Estimate, EstimatorError> {
         self.check(sensors, support)?;
+        if point.iter().any(|x| !x.is_finite()) {
+            return Err(EstimatorError::SupportPoint(point));
+        }
         let model = &self.model;
         let nb = 6;
 
@@ -406,17 +456,17 @@ impl Estimator {
         let r_base_imu = r_imu.mul_mat(&base_imu.rot.transpose());
         let rpy_imu = r_base_imu.to_rpy();
 
-        // 3. Anchor of the support foot. A new support foot (or the first update) is anchored
-        // at its current estimated pose: the base pose of this tick from the previous support
-        // foot's anchor (on the first update: the IMU yaw and the initial base position), then
-        // the new sole's pose from the kinematics.
+        // 3. Anchor of the support contact point. A new support foot or contact point (or the
+        // first update) is anchored at its current estimated position: the base pose of this
+        // tick from the previous anchor (on the first update: the IMU yaw and the initial base
+        // position), then the new point's position from the kinematics.
         let anchor = match self.anchor {
-            Some((foot, a)) if foot == support => a,
+            Some((foot, p, a)) if foot == support && p == point => a,
             previous => {
                 let (r_base, p_base) = match previous {
-                    Some((old, a)) => {
+                    Some((old, old_point, a)) => {
                         let base_sole_old = frame_placement(model, &self.data, self.feet[old].sole);
-                        self.base_pose(&a, &base_sole_old, &r_base_imu, rpy_imu)
+                        self.base_pose(&a, &base_sole_old, old_point, &r_base_imu, rpy_imu)
                     }
                     None => {
                         let [x, y] = self.settings.initial_base_xy;
@@ -424,7 +474,7 @@ impl Estimator {
                     }
                 };
                 let sole_rot = r_base.mul_mat(&base_sole_new.rot);
-                let mut p = (p_base + r_base.mul_vec(&base_sole_new.trans)).0;
+                let mut p = (p_base + r_base.mul_vec(&base_sole_new.act_point(&vec3(point)))).0;
                 match self.settings.ground_height {
                     Some(h) => p[2] = h,
                     None if previous.is_none() => p[2] = 0.0,
@@ -433,17 +483,18 @@ impl Estimator {
                 Footprint { position: p, yaw: yaw_of(&sole_rot) }
             }
         };
-        self.anchor = Some((support, anchor));
+        self.anchor = Some((support, point, anchor));
 
         // 4–5. Yaw and position from the anchor.
-        let (r_base, p_base) = self.base_pose(&anchor, &base_sole_new, &r_base_imu, rpy_imu);
+        let (r_base, p_base) = self.base_pose(&anchor, &base_sole_new, point, &r_base_imu, rpy_imu);
         let rpy = r_base.to_rpy();
         let yaw = if self.initialized { unwrap_near(rpy[2], self.estimate.q[5]) } else { rpy[2] };
         let rpy = [rpy[0], rpy[1], yaw];
         self.q[..3].copy_from_slice(&p_base.0);
         self.q[3..6].copy_from_slice(&rpy);
 
-        // 6. Velocities: ω from the gyro, ṗ from J_lin v = 0 at the support sole.
+        // 6. Velocities: ω from the gyro, ṗ from the zero velocity of the contact point,
+        // v_sole + ω_sole × r = 0 with r = R_sole point (world): (J_lin + [J_ang] × r) v = 0.
         let w = r_imu.mul_vec(&vec3(sensors.imu_angular_velocity)).0;
         let e = rpy_rate_matrix_world(rpy);
         let rates = solve3(&e, w).unwrap_or([0.0; 3]);
@@ -452,17 +503,27 @@ impl Estimator {
             self.v[i] = sensors.encoder_velocity[k];
         }
         forward_kinematics(model, &mut self.data, &self.q);
+        let sole_rot = frame_placement(model, &self.data, self.feet[support].sole).rot;
+        let r_point = sole_rot.mul_vec(&vec3(point)).0;
         let j = frame_jacobian(model, &mut self.data, self.feet[support].sole, ReferenceFrame::LocalWorldAligned);
+        // Column c of the point's linear Jacobian: J_lin[:, c] + J_ang[:, c] × r.
+        let col = |c: usize| {
+            let (w, l) = ([j[(3, c)], j[(4, c)], j[(5, c)]], [j[(0, c)], j[(1, c)], j[(2, c)]]);
+            [
+                l[0] + w[1] * r_point[2] - w[2] * r_point[1],
+                l[1] + w[2] * r_point[0] - w[0] * r_point[2],
+                l[2] + w[0] * r_point[1] - w[1] * r_point[0],
+            ]
+        };
         let mut rhs = [0.0; 3];
         let mut a = [[0.0; 3]; 3];
-        for r in 0..3 {
-            let mut s = 0.0;
-            for c in 3..self.v.len() {
-                s += j[(r, c)] * self.v[c];
-            }
-            rhs[r] = -s;
-            for c in 0..3 {
-                a[r][c] = j[(r, c)];
+        for (c, &vc) in self.v.iter().enumerate() {
+            for (r, x) in col(c).into_iter().enumerate() {
+                if c < 3 {
+                    a[r][c] = x;
+                } else {
+                    rhs[r] -= x * vc;
+                }
             }
         }
         let mut pdot = solve3(&a, rhs).unwrap_or(rhs);
@@ -522,6 +583,7 @@ impl Estimator {
         est.v.copy_from_slice(&self.v);
         est.base_angular_velocity = w;
         est.support = support;
+        est.support_point = point;
         est.anchor = anchor;
         self.initialized = true;
         self.last_time = sensors.time;

@@ -9,10 +9,10 @@ use std::time::Instant;
 use exo_model::Model;
 use exo_model::artifact::Artifact;
 
-use crate::estimator::{Estimator, EstimatorSettings};
+use crate::estimator::{Estimator, EstimatorSettings, Footprint};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
-use crate::playback::Playback;
+use crate::playback::{Playback, contact_point};
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, TickRecord,
     plots::write_balance_plots,
@@ -107,7 +107,7 @@ pub enum PlayError {
 
 /// The feet of the problem the artifact was solved from (`[feet.*]`:
 /// frame, length, width), in contact-frame order.
-fn feet_of(artifact: &Artifact, origin: &str) -> Result<Vec<FootSpec>, PlayError> {
+pub fn feet_of(artifact: &Artifact, origin: &str) -> Result<Vec<FootSpec>, PlayError> {
     let bad = |m: String| PlayError::Setup(format!("{origin}: embedded problem: {m}"));
     let table: toml::Table = toml::from_str(&artifact.problem_toml).map_err(|e| bad(e.to_string()))?;
     let feet = table.get("feet").and_then(|f| f.as_table()).ok_or_else(|| bad("no [feet] table".into()))?;
@@ -127,11 +127,21 @@ fn feet_of(artifact: &Artifact, origin: &str) -> Result<Vec<FootSpec>, PlayError
     Ok(out)
 }
 
-/// Distance of `p` outside the convex polygon `poly` (counter-clockwise), 0 inside.
+/// Distance of `p` outside the convex polygon `poly` (counter-clockwise), 0 inside; for a
+/// polygon of 2 points (a foot on one edge, §2.2.3) or 1, the distance to that segment or
+/// point; 0 for an empty polygon (nothing to judge against).
 fn outside(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
     let n = poly.len();
-    if n < 3 {
-        return 0.0;
+    let to_segment = |a: [f64; 2], b: [f64; 2]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy).max(1e-18)).clamp(0.0, 1.0);
+        ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
+    };
+    match n {
+        0 => return 0.0,
+        1 => return to_segment(poly[0], poly[0]),
+        2 => return to_segment(poly[0], poly[1]),
+        _ => {}
     }
     let mut inside = true;
     for i in 0..n {
@@ -143,14 +153,7 @@ fn outside(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
     if inside {
         return 0.0;
     }
-    (0..n)
-        .map(|i| {
-            let (a, b) = (poly[i], poly[(i + 1) % n]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let t = (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / (dx * dx + dy * dy).max(1e-18)).clamp(0.0, 1.0);
-            ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
-        })
-        .fold(f64::INFINITY, f64::min)
+    (0..n).map(|i| to_segment(poly[i], poly[(i + 1) % n])).fold(f64::INFINITY, f64::min)
 }
 
 /// Walks `artifact` (for `model`, which it must have been solved for) in
@@ -163,6 +166,12 @@ pub fn play(
 ) -> Result<PlaySummary, PlayError> {
     let setup = |e: String| PlayError::Setup(e);
     let feet = feet_of(&artifact, origin)?;
+    if let Some(d) = artifact.domains.iter().find(|d| d.contacts.is_empty()) {
+        return Err(setup(format!(
+            "{origin}: domain `{}` has no contact: playing needs a support foot at every instant",
+            d.name
+        )));
+    }
     let pb = Playback::new(artifact, settings.duration, origin).map_err(|e| setup(e.to_string()))?;
     let art = pb.artifact();
     let plant_settings = PlantSettings::new(feet.clone());
@@ -177,6 +186,25 @@ pub fn play(
     let mut r = pb.reference();
     pb.sample_into(0.0, &mut r);
     plant.reset(&r.q, &r.v).map_err(|e| setup(format!("plant: {e}")))?;
+    // The walk starts on the reference's initial footprints: the estimator's first support
+    // contact point is anchored where the reference puts it, on the ground (without it the
+    // estimate would start from `initial_base_xy`, off by the artifact's initial base x-y).
+    {
+        let support = r.contacts[0];
+        let support_frame = &feet[support].frame;
+        let point = contact_point(r.contact_kinds[0], feet[support].length);
+        let sole = model
+            .frame_id(support_frame)
+            .ok_or_else(|| setup(format!("{origin}: contact frame `{support_frame}` is not a frame of the model")))?;
+        let mut data = exo_model::Data::<f64>::new(model);
+        exo_model::forward_kinematics(model, &mut data, &r.q);
+        let x = exo_model::frame_placement(model, &data, sole);
+        let p = x.act_point(&exo_model::spatial::Vec3(point)).0;
+        let yaw = x.rot.0[1][0].atan2(x.rot.0[0][0]);
+        estimator
+            .set_anchor_at(support, point, Footprint { position: [p[0], p[1], 0.0], yaw })
+            .map_err(|e| setup(format!("estimator: {e}")))?;
+    }
     let actuated: Vec<usize> = model.actuated().map(|j| j.idx).collect();
     let mut log = match &settings.log {
         Some(path) => Some(
@@ -212,13 +240,30 @@ pub fn play(
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
     let mut q_joints = vec![0.0; actuated.len()];
     let mut series = BalanceSeries::default();
+    let threshold = estimator.settings().contact_threshold;
     for i in 0..ticks {
         let t = i as f64 * dt;
         pb.sample_into(t, &mut r);
-        let support_frame = &art.contact_frames[r.contacts[0]];
-        let support = feet.iter().position(|f| &f.frame == support_frame).unwrap_or(0);
+        // The support foot of §2.1.1 (the estimator's still contact) is the reference's first
+        // contact, unless its force sensors say it is unloaded while another contact of the
+        // reference is loaded (a trailing toe leaving before the plan): then that one. Its
+        // contact point is the sole origin when flat, the edge centre when it rolls on its
+        // heel or toe (§2.2.3). (`feet` is in contact-frame order: a contact's frame index is
+        // its foot index.) Taking the most loaded contact instead (the leading heel in the
+        // second half of CD) was measured worse on the foot-rolling gait (CoM error 13 cm
+        // instead of 2 cm).
+        let load = |k: usize| plant.sensors().foot_forces[k].iter().sum::<f64>();
+        let loaded = |k: usize| load(k) >= threshold;
+        let mut c = 0;
+        if !loaded(r.contacts[0])
+            && let Some(k) = (1..r.contacts.len()).find(|&k| loaded(r.contacts[k]))
+        {
+            c = k;
+        }
+        let support = r.contacts[c];
+        let point = contact_point(r.contact_kinds[c], feet[support].length);
         let start = Instant::now();
-        let est = match estimator.update(plant.sensors(), support) {
+        let est = match estimator.update_at(plant.sensors(), support, point) {
             Ok(e) => e,
             Err(e) => {
                 s.stopped = Some(format!("t = {t:.3} s: estimator: {e}"));
@@ -327,4 +372,24 @@ pub fn read_artifact(path: &Path, model_urdf: Option<&str>) -> Result<Artifact, 
         None => Artifact::read(path),
     };
     art.map_err(|e| PlayError::Setup(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::outside;
+
+    #[test]
+    fn distance_outside_polygons_segments_and_points() {
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert_eq!(outside(&square, [0.5, 0.5]), 0.0);
+        assert!((outside(&square, [1.5, 0.5]) - 0.5).abs() < 1e-15);
+        assert!((outside(&square, [2.0, 2.0]) - 2f64.sqrt()).abs() < 1e-15);
+        // A foot on one edge: the support polygon is the edge segment (thesis §2.2.3).
+        let edge = [[0.15, -0.075], [0.15, 0.075]];
+        assert!(outside(&edge, [0.15, 0.0]) < 1e-15);
+        assert!((outside(&edge, [0.25, 0.0]) - 0.1).abs() < 1e-15);
+        assert!((outside(&edge, [0.15, 0.175]) - 0.1).abs() < 1e-12);
+        assert!((outside(&[[1.0, 1.0]], [1.0, 2.0]) - 1.0).abs() < 1e-15);
+        assert_eq!(outside(&[], [5.0, 5.0]), 0.0);
+    }
 }

@@ -1,26 +1,38 @@
 //! Playback of a gait artifact as an endless walk (thesis §2.1.1, §2.2.1):
-//! the start domains, then the cyclic domain and its mirror image in turn
-//! for as long as the requested duration allows, then the stop domains.
+//! the start domains, then the cycle and its mirror image in turn for as
+//! long as the requested duration allows, then the stop domains.
 //!
-//! A cyclic domain D satisfies (2.12e): its end state is the mirror image of
-//! its start state moved forward by one step, `x(T) = M x(0) + s e_x`. So D
-//! followed by `M D + s e_x` (the mirrored copy, moved forward by s) is
-//! continuous, and so is `M D + s e_x` followed by `D + 2 s e_x`: an odd
-//! number of copies ends in the state D ends in, moved forward by an even
-//! number of steps, where the stop domains take over.
+//! The cycle is the run of consecutive cyclic domains: [CS] for the
+//! flat-foot gait (§2.2.2), [CD, CS] for the foot-rolling gait (§2.2.3). The
+//! periodicity constraint (2.12e) holds across the run: its end state is
+//! the mirror image of its start state moved forward by one step,
+//! `x(T) = M x(0) + s e_x`. So the run R followed by `M R + s e_x` (the
+//! mirrored copy, moved forward by s) is continuous, and so is `M R + s e_x`
+//! followed by `R + 2 s e_x`: an odd number of copies ends in the state R
+//! ends in, moved forward by an even number of steps, where the stop domains
+//! take over. Inside a copy the domains follow each other as in the
+//! artifact, continuous by (2.12c)–(2.14).
+//!
+//! A mirrored copy swaps the left and right contacts; a contact keeps its
+//! kind (a mirrored heel contact is a heel contact of the other foot).
 //!
 //! [`Playback::sample_into`] allocates nothing: it is called every tick.
 
-use exo_model::artifact::{Artifact, MirrorSpec, Sample};
+use std::ops::Range;
+
+use exo_model::artifact::{Artifact, ContactKind, MirrorSpec, Sample};
 
 /// Errors building a [`Playback`].
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PlaybackError {
     #[error("{origin}: the artifact has no cyclic domain to play in a loop (domains: {domains})")]
     NoCyclicDomain { origin: String, domains: String },
-    #[error("{origin}: the artifact has {count} cyclic domains; playback loops exactly one")]
-    SeveralCyclicDomains { origin: String, count: usize },
-    #[error("{origin}: cyclic domain `{domain}` has no mirror map")]
+    /// The cycle is one run of consecutive cyclic domains (thesis (2.12e) across the run).
+    #[error(
+        "{origin}: the cyclic domains ({cyclic}) are not consecutive: playback loops one run of consecutive cyclic domains (domains: {domains})"
+    )]
+    CyclicDomainsNotConsecutive { origin: String, cyclic: String, domains: String },
+    #[error("{origin}: no domain of the cyclic run {domain} has a mirror map")]
     NoMirror { origin: String, domain: String },
     #[error("{origin}: cyclic domain `{domain}`: {message}")]
     BadMirror { origin: String, domain: String, message: String },
@@ -68,6 +80,9 @@ pub struct Reference {
     /// Indices in [`Artifact::contact_frames`] of the feet on the ground
     /// (after mirroring); the support foot of §2.1.1 is the first.
     pub contacts: Vec<usize>,
+    /// The kind of each of [`Reference::contacts`], in the same order: flat,
+    /// or rolling on the heel or toe edge (§2.2.3). Mirroring keeps it.
+    pub contact_kinds: Vec<ContactKind>,
     sample: Sample,
 }
 
@@ -77,45 +92,66 @@ pub struct Playback {
     artifact: Artifact,
     segments: Vec<Segment>,
     duration: f64,
-    cyclic: usize,
+    /// The cyclic run, indices in [`Artifact::domains`].
+    cyclic: Range<usize>,
     mirror: MirrorSpec,
     /// The mirror map restricted to the actuated coordinates.
     tau_perm: Vec<usize>,
     tau_sign: Vec<f64>,
     /// Mirror image of each contact frame (index in `contact_frames`).
     frame_mirror: Vec<usize>,
-    /// Contacts of each domain, as indices in `contact_frames`.
+    /// Contacts of each domain, as indices in `contact_frames`, and their
+    /// kinds.
     domain_contacts: Vec<Vec<usize>>,
-    /// Step of the cyclic domain, s of (2.12e) [m].
+    domain_kinds: Vec<Vec<ContactKind>>,
+    /// Step of the cycle, s of (2.12e) [m].
     step: f64,
 }
 
 impl Playback {
     /// The walk of `artifact` that fits in `duration` seconds: the start
     /// and stop domains once, and the largest odd number of copies of the
-    /// cyclic domain (at least one) that keeps the total within `duration`.
+    /// cyclic run (at least one) that keeps the total within `duration`.
     /// `origin` names the artifact in errors.
+    ///
+    /// The cyclic run is the consecutive domains whose `cyclic` flag is set
+    /// (an error if they are not consecutive); its mirror map is the one its
+    /// domains carry (an error if none does, or if two differ).
     pub fn new(artifact: Artifact, duration: f64, origin: &str) -> Result<Playback, PlaybackError> {
         if !(duration.is_finite() && duration > 0.0) {
             return Err(PlaybackError::BadDuration(duration));
         }
         let origin = origin.to_owned();
-        let cyclic: Vec<usize> = (0..artifact.domains.len()).filter(|&d| artifact.domains[d].cyclic).collect();
-        let c = match cyclic[..] {
-            [c] => c,
-            [] => {
-                let domains = artifact.domains.iter().map(|d| d.name.as_str()).collect::<Vec<_>>().join(", ");
-                return Err(PlaybackError::NoCyclicDomain { origin, domains });
-            }
-            _ => return Err(PlaybackError::SeveralCyclicDomains { origin, count: cyclic.len() }),
+        let names = |ds: &mut dyn Iterator<Item = usize>| {
+            ds.map(|d| artifact.domains[d].name.as_str()).collect::<Vec<_>>().join(", ")
         };
-        let dom = &artifact.domains[c];
+        let cyclic: Vec<usize> = (0..artifact.domains.len()).filter(|&d| artifact.domains[d].cyclic).collect();
+        let (Some(&c0), Some(&c1)) = (cyclic.first(), cyclic.last()) else {
+            let domains = names(&mut (0..artifact.domains.len()));
+            return Err(PlaybackError::NoCyclicDomain { origin, domains });
+        };
+        if c1 + 1 - c0 != cyclic.len() {
+            return Err(PlaybackError::CyclicDomainsNotConsecutive {
+                cyclic: names(&mut cyclic.iter().copied()),
+                domains: names(&mut (0..artifact.domains.len())),
+                origin,
+            });
+        }
+        let run = c0..c1 + 1;
+        let run_name = format!("[{}]", names(&mut run.clone()));
         let bad =
-            |message: String| PlaybackError::BadMirror { origin: origin.clone(), domain: dom.name.clone(), message };
-        let mirror = dom
-            .mirror
-            .clone()
-            .ok_or_else(|| PlaybackError::NoMirror { origin: origin.clone(), domain: dom.name.clone() })?;
+            |message: String| PlaybackError::BadMirror { origin: origin.clone(), domain: run_name.clone(), message };
+        let mut mirrors = run.clone().filter_map(|d| artifact.domains[d].mirror.as_ref().map(|m| (d, m)));
+        let (_, mirror) = mirrors
+            .next()
+            .ok_or_else(|| PlaybackError::NoMirror { origin: origin.clone(), domain: run_name.clone() })?;
+        let mirror = mirror.clone();
+        if let Some((d, _)) = mirrors.find(|(_, m)| **m != mirror) {
+            return Err(bad(format!(
+                "domain `{}` has another mirror map than `{}`",
+                artifact.domains[d].name, artifact.domains[c0].name
+            )));
+        }
         let nq = artifact.header.nq;
         if mirror.perm.len() != nq || mirror.sign.len() != nq || mirror.perm.iter().any(|&p| p >= nq) {
             return Err(bad(format!("the map has {} entries for nq = {nq}", mirror.perm.len())));
@@ -143,14 +179,19 @@ impl Playback {
                     .collect()
             })
             .collect();
-        // The step s of (2.12e): x(T) = M x(0) + s e_x, read off the base x.
-        let first = artifact.knots.iter().find(|k| k.domain as usize == c).expect("validated: every domain has knots");
-        let last = artifact.knots.iter().rev().find(|k| k.domain as usize == c).expect("validated");
+        let domain_kinds = artifact.domains.iter().map(|d| d.contacts.iter().map(|ct| ct.kind).collect()).collect();
+        // The step s of (2.12e) across the run: x(T) = M x(0) + s e_x, read
+        // off the base x at the start of its first domain and the end of its
+        // last.
+        let first = artifact.knots.iter().find(|k| k.domain as usize == c0).expect("validated: every domain has knots");
+        let last = artifact.knots.iter().rev().find(|k| k.domain as usize == c1).expect("validated");
         let step = last.q[0] - mirror.sign[0] * first.q[mirror.perm[0]];
-        // Segments: start domains, 2k + 1 copies of the cyclic one, stop domains.
-        let fixed: f64 = artifact.domains.iter().enumerate().filter(|(d, _)| *d != c).map(|(_, d)| d.duration).sum();
+        // Segments: start domains, 2k + 1 copies of the run, stop domains.
+        let run_duration: f64 = run.clone().map(|d| artifact.domains[d].duration).sum();
+        let fixed: f64 =
+            artifact.domains.iter().enumerate().filter(|(d, _)| !run.contains(d)).map(|(_, d)| d.duration).sum();
         let copies = {
-            let room = ((duration - fixed) / dom.duration).floor();
+            let room = ((duration - fixed) / run_duration).floor();
             let n = if room.is_finite() && room >= 1.0 { room.min(1e6) as usize } else { 1 };
             if n % 2 == 0 { n - 1 } else { n }
         };
@@ -161,28 +202,31 @@ impl Playback {
             segments.push(Segment { domain, mirrored, start: t, duration, x_offset });
             t += duration;
         };
-        for d in 0..c {
+        for d in 0..c0 {
             push(d, false, 0.0, &mut segments);
         }
         for i in 0..copies {
             // Copy i starts where copy i − 1 ended: copy i is moved by i s,
             // and mirrored when i is odd.
-            push(c, i % 2 == 1, step * i as f64, &mut segments);
+            for d in run.clone() {
+                push(d, i % 2 == 1, step * i as f64, &mut segments);
+            }
         }
         let stop_offset = step * (copies - 1) as f64;
-        for d in c + 1..artifact.domains.len() {
+        for d in run.end..artifact.domains.len() {
             push(d, false, stop_offset, &mut segments);
         }
         let duration = t;
         Ok(Playback {
             segments,
             duration,
-            cyclic: c,
+            cyclic: run,
             mirror,
             tau_perm,
             tau_sign,
             frame_mirror,
             domain_contacts,
+            domain_kinds,
             step,
             artifact,
         })
@@ -198,9 +242,10 @@ impl Playback {
     pub fn duration(&self) -> f64 {
         self.duration
     }
-    /// Index of the cyclic domain in [`Artifact::domains`].
-    pub fn cyclic_domain(&self) -> usize {
-        self.cyclic
+    /// The cyclic run: its domains' indices in [`Artifact::domains`]
+    /// (`CS` alone for the flat-foot gait, `CD, CS` for the foot-rolling one).
+    pub fn cyclic_domains(&self) -> Range<usize> {
+        self.cyclic.clone()
     }
     /// The step s of (2.12e) [m].
     pub fn step(&self) -> f64 {
@@ -231,6 +276,7 @@ impl Playback {
             cop: [0.0; 2],
             dcm: [0.0; 2],
             contacts: Vec::with_capacity(most_contacts),
+            contact_kinds: Vec::with_capacity(most_contacts),
             sample: Sample::for_artifact(&self.artifact),
         }
     }
@@ -265,6 +311,8 @@ impl Playback {
         out.domain = seg.domain;
         out.mirrored = seg.mirrored;
         out.contacts.clear();
+        out.contact_kinds.clear();
+        out.contact_kinds.extend_from_slice(&self.domain_kinds[seg.domain]);
         let m = &self.mirror;
         if seg.mirrored {
             m.apply_into(&s.q, &mut out.q);
@@ -309,6 +357,21 @@ impl Playback {
             out.reverse(); // keep counter-clockwise
         }
         out
+    }
+}
+
+/// The point of a contact in its sole frame (thesis §2.2.3): the sole
+/// origin for a flat contact, the centre of the heel edge `(−length/2, 0, 0)`
+/// or of the toe edge `(+length/2, 0, 0)` for a foot rolling on it — the
+/// point that stays still while the foot pitches about the edge. `length`
+/// is the sole's (`[feet.*] length` of the problem).
+pub fn contact_point(kind: ContactKind, length: f64) -> [f64; 3] {
+    match kind {
+        ContactKind::HeelEdge => [-0.5 * length, 0.0, 0.0],
+        ContactKind::ToeEdge => [0.5 * length, 0.0, 0.0],
+        // Flat, and any kind a newer format may add (a newer minor version
+        // is refused by the reader, so none reaches here).
+        _ => [0.0; 3],
     }
 }
 

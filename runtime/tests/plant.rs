@@ -7,7 +7,7 @@ use exo_model::{BaseKind, Data, Model, crba, gravity, load_urdf, nonlinear_effec
 use exo_run::plant::{FootSpec, Plant, PlantError, PlantPerturbations, PlantSettings, Push, SoleShape};
 
 mod common;
-use common::standing;
+use common::{on_right_edge, standing};
 
 fn problems() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../problems/atalante")
@@ -259,6 +259,49 @@ fn standing_feet_sensors_weigh_the_robot_and_the_imu_reads_plus_g() {
     let enc_err =
         model.actuated().enumerate().map(|(k, j)| (s.encoder_position[k] - q0[j.idx]).abs()).fold(0.0, f64::max);
     assert!(enc_err < 0.03, "PD sag under gravity: {enc_err} rad");
+}
+
+#[test]
+fn a_pitched_box_sole_touches_the_ground_at_its_edge_corners() {
+    // The box sole can roll on its heel and toe edges (thesis §2.2.3): with the right foot
+    // pitched about an edge that touches the ground (0.2 mm deep), MuJoCo's contacts of that
+    // sole are the edge's two corners (sole frame x = ∓length/2, y = ±width/2), and the force
+    // sensors put the whole normal force on the sensor pair of that edge.
+    use exo_model::spatial::Vec3;
+    use exo_model::{forward_kinematics, frame_placement};
+    let model = model();
+    let mut p = plant(PlantPerturbations::default());
+    let q_stand = standing(&model, -0.0002);
+    let sole = model.frame_id("right_sole").unwrap();
+    let mut data = Data::<f64>::new(&model);
+    for (edge_x, pitch_sign) in [(-0.15, 1.0), (0.15, -1.0)] {
+        let point = [edge_x, 0.0, 0.0];
+        forward_kinematics(&model, &mut data, &q_stand);
+        let anchor = frame_placement(&model, &data, sole).act_point(&Vec3(point)).0;
+        for pitch in [0.05, 0.2, 0.4] {
+            let q = on_right_edge(&model, &q_stand, point, anchor, pitch_sign * pitch, [q_stand[0], q_stand[2], 0.0]);
+            p.reset(&q, &vec![0.0; model.nv()]).unwrap();
+            forward_kinematics(&model, &mut data, &q);
+            let inv = frame_placement(&model, &data, sole).inverse();
+            let what = format!("edge x = {edge_x}, pitch {pitch}");
+            let local: Vec<[f64; 3]> = p
+                .ground_contacts()
+                .iter()
+                .filter(|c| c.foot == Some(1))
+                .map(|c| inv.act_point(&Vec3(c.position)).0)
+                .collect();
+            assert_eq!(local.len(), 2, "{what}: {local:?}");
+            for c in &local {
+                assert!((c[0] - edge_x).abs() < 1e-4 && (c[1].abs() - 0.075).abs() < 1e-9, "{what}: {c:?}");
+            }
+            assert!((local[0][1] + local[1][1]).abs() < 1e-9, "{what}: both corners {local:?}");
+            let f = p.sensors().foot_forces[1];
+            let total: f64 = f.iter().sum();
+            // Sensors front-left, front-right, back-left, back-right.
+            let far = if edge_x < 0.0 { f[0] + f[1] } else { f[2] + f[3] };
+            assert!(total > 1.0 && far.abs() < 1e-3 * total, "{what}: sensors {f:?}");
+        }
+    }
 }
 
 #[test]

@@ -116,3 +116,40 @@ fn the_lateral_push_is_absorbed_anywhere_in_the_middle_step_and_on_either_side()
         }
     }
 }
+
+#[test]
+fn play_walks_the_footrolling_gait() {
+    // generated/footrolling.bin (thesis §2.2.3): the cycle [CD, CS] and its mirror, the feet
+    // rolling on their heel and toe edges in CD, estimator in the loop on the edge contacts.
+    use exo_run::playback::Playback;
+    let art = exo_run::play::read_artifact(&root().join("generated/footrolling.bin"), None).unwrap();
+    let pb = Playback::new(art, 10.0, "footrolling.bin").unwrap();
+    let (mut r0, mut r1) = (pb.reference(), pb.reference());
+    pb.sample_into(0.0, &mut r0);
+    pb.sample_into(pb.duration(), &mut r1);
+    let nominal = r1.q[0] - r0.q[0];
+    let out = exo_run(&["play", "generated/footrolling.bin", "--json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON object");
+    eprintln!("footrolling: {s}; nominal distance {nominal} m");
+    assert_eq!(s["fell"], false, "{s}");
+    assert!(s["stopped"].is_null(), "{s}");
+    assert!((s["duration_s"].as_f64().unwrap() - pb.duration()).abs() < 1e-6, "{s}");
+    // STARTS, 7 steps of CS and its mirror, STOPS.
+    assert_eq!(s["steps"], 9, "{s}");
+    // The base travels the reference's distance (8 steps of 0.40 m, less the start and stop).
+    let d = s["distance_m"].as_f64().unwrap();
+    assert!(nominal > 3.0 && (d - nominal).abs() < 0.05 * nominal, "distance {d} m, nominal {nominal} m");
+    assert!(s["max_com_error_m"].as_f64().unwrap() < 0.04, "{s}");
+}
+
+#[test]
+fn play_refuses_a_domain_without_contacts() {
+    use exo_run::play::{PlaySettings, play, read_artifact};
+    let mut art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot.bin", exo_model::BaseKind::Floating).unwrap();
+    art.domains[1].contacts.clear();
+    let err = play(art, "flying.bin", &model, &PlaySettings::default()).unwrap_err().to_string();
+    assert!(err.contains("flying.bin") && err.contains("STARTS") && err.contains("no contact"), "{err}");
+}

@@ -196,3 +196,46 @@ pub fn synthetic(spec: &SyntheticSpec) -> Artifact {
         contact_frames: vec!["left_sole".into(), "right_sole".into()],
     }
 }
+
+/// Splits domain `domain` of `artifact` at its `at`-th mesh knot (counted from 0 within the
+/// domain; neither its first nor its last) into two domains named `names`, with the contacts,
+/// support polygon, cyclic flag and mirror map of the original. The split knot is duplicated
+/// (a domain boundary, docs/artifact-format.md); the knots' values are untouched, so the
+/// trajectory q(t) is the same, with one more boundary. Lets a test build a cycle of several
+/// consecutive cyclic domains (thesis (2.12e): the foot-rolling [CD, CS]) from a one-domain
+/// cycle, whose periodicity then holds across the new run. The result is validated.
+pub fn split_domain(artifact: &Artifact, domain: usize, at: usize, names: [&str; 2]) -> Result<Artifact, String> {
+    let d = artifact.domains.get(domain).ok_or_else(|| format!("no domain {domain}"))?;
+    let idx: Vec<usize> = (0..artifact.knots.len())
+        .filter(|&i| artifact.knots[i].domain as usize == domain && !artifact.knots[i].is_midpoint)
+        .collect();
+    if at == 0 || at + 1 >= idx.len() {
+        return Err(format!("domain `{}` has {} mesh knots: cannot split at {at}", d.name, idx.len()));
+    }
+    let k = idx[at];
+    let t_split = artifact.knots[k].t;
+    let mut out = artifact.clone();
+    let mut first = d.clone();
+    first.name = names[0].to_string();
+    first.duration = t_split - d.t_start;
+    let mut second = d.clone();
+    second.name = names[1].to_string();
+    second.t_start = t_split;
+    second.duration = d.t_start + d.duration - t_split;
+    out.domains.splice(domain..=domain, [first, second]);
+    out.knots.clear();
+    for (i, kn) in artifact.knots.iter().enumerate() {
+        let mut kn = kn.clone();
+        let dj = kn.domain as usize;
+        if dj > domain || (dj == domain && i > k) {
+            kn.domain += 1;
+        }
+        out.knots.push(kn.clone());
+        if i == k {
+            kn.domain += 1;
+            out.knots.push(kn);
+        }
+    }
+    out.validate().map_err(|e| e.to_string())?;
+    Ok(out)
+}

@@ -86,6 +86,15 @@ pub fn flatfoot() -> (Artifact, Model) {
     (art, model)
 }
 
+/// The foot-rolling gait (thesis §2.2.3, problems/footrolling.toml) and the model embedded in
+/// it. Panics with the path when the artifact is missing: the tests that use it never skip.
+pub fn footrolling() -> (Artifact, Model) {
+    let path = root().join("generated/footrolling.bin");
+    let art = Artifact::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let model = parse_urdf(&art.model_urdf, "footrolling.bin", BaseKind::Floating).expect("embedded model");
+    (art, model)
+}
+
 /// The feet of problems/flatfoot.toml (`[feet.*]`) as plant settings.
 pub fn plant_settings() -> PlantSettings {
     PlantSettings::new(vec![
@@ -134,4 +143,69 @@ pub fn dense_to_csc(rows: usize, cols: usize, a: &[f64], upper_only: bool) -> Cs
         colptr.push(rowval.len());
     }
     CscMatrix::new(rows, cols, colptr, rowval, nzval)
+}
+
+/// A configuration standing on the right foot's contact point `point` (sole frame: the heel or
+/// toe edge centre of thesis §2.2.3) at the world position `anchor`, the sole pitched by `pitch` (rad, positive
+/// toe up) with its edge horizontal, the base at sagittal pose (x, z, pitch) `base`: the right
+/// hip, knee and ankle pitch solved by Newton's method on forward kinematics (the point's x and
+/// z and the sole's pitch; the chain is planar, so y, roll and yaw stay).
+pub fn on_right_edge(
+    model: &Model,
+    q_guess: &[f64],
+    point: [f64; 3],
+    anchor: [f64; 3],
+    pitch: f64,
+    base: [f64; 3],
+) -> Vec<f64> {
+    use exo_model::spatial::Vec3;
+    let sole = model.frame_id("right_sole").unwrap();
+    let idx: Vec<usize> = ["right_hip_sagittal", "right_knee", "right_ankle_sagittal"]
+        .iter()
+        .map(|n| model.joints[model.joint_id(n).unwrap()].idx)
+        .collect();
+    let mut data = Data::<f64>::new(model);
+    let mut f = |q: &[f64]| {
+        forward_kinematics(model, &mut data, q);
+        let x = frame_placement(model, &data, sole);
+        let p = x.act_point(&Vec3(point)).0;
+        [p[0], p[2], x.rot.0[2][0]] // x, z of the point, sin(toe-up pitch)
+    };
+    let target = [anchor[0], anchor[2], pitch.sin()];
+    let mut q = q_guess.to_vec();
+    (q[0], q[2], q[4]) = (base[0], base[1], base[2]);
+    for _ in 0..50 {
+        let r = f(&q);
+        let e = [target[0] - r[0], target[1] - r[1], target[2] - r[2]];
+        if e.iter().all(|x| x.abs() < 1e-14) {
+            break;
+        }
+        let mut jac = [[0.0; 3]; 3];
+        for (c, &i) in idx.iter().enumerate() {
+            let mut qh = q.clone();
+            qh[i] += 1e-7;
+            let rh = f(&qh);
+            for k in 0..3 {
+                jac[k][c] = (rh[k] - r[k]) / 1e-7;
+            }
+        }
+        let det = |m: &[[f64; 3]; 3]| {
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        };
+        let d = det(&jac);
+        for (c, &i) in idx.iter().enumerate() {
+            let mut m = jac;
+            for k in 0..3 {
+                m[k][c] = e[k];
+            }
+            q[i] += det(&m) / d;
+        }
+    }
+    let r = f(&q);
+    assert!(
+        (r[0] - target[0]).abs() < 1e-12 && (r[1] - target[1]).abs() < 1e-12 && (r[2] - target[2]).abs() < 1e-12,
+        "IK: {r:?} vs {target:?}"
+    );
+    q
 }
