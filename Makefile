@@ -12,7 +12,7 @@ APT_PACKAGES := coinor-libipopt-dev libmujoco-dev libclang-dev pkg-config \
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 OUT ?= out
 
-.PHONY: setup build demo test bench clean
+.PHONY: setup build demo footrolling test bench clean
 
 ## setup: install the Debian packages that are missing (only those).
 setup:
@@ -48,6 +48,18 @@ demo: build
 	./target/release/exo-run feasible-set --out $(OUT)/feasible-set
 	./target/release/exo-run bench op
 
+## footrolling: the foot-rolling gait (thesis §2.2.3) from scratch (about
+## 30 s), then warm-started from the flat-foot gait; check and plot it
+## (thesis Figures 2.6 right and 2.7); walk the committed one in closed loop.
+footrolling: build
+	mkdir -p $(OUT)
+	./target/release/exo-opt generate problems/footrolling.toml -o $(OUT)/footrolling.bin
+	./target/release/exo-opt generate problems/footrolling.toml -o $(OUT)/footrolling-warm.bin \
+	  --warm-start generated/flatfoot.bin
+	./target/release/exo-opt check $(OUT)/footrolling.bin
+	./target/release/exo-opt plot $(OUT)/footrolling.bin -o $(OUT)/footrolling-plots
+	./target/release/exo-run play generated/footrolling.bin --log $(OUT)/play-footrolling.mcap \
+	  --plots $(OUT)/play-footrolling-plots
 ## test: formatting, lints, every test of the workspace in release, then
 ## `exo-opt check` on every committed artifact.
 test: setup
@@ -59,11 +71,12 @@ test: setup
 	  if [ -e "$$f" ]; then ./target/release/exo-opt check "$$f" || exit 1; fi; \
 	done
 
-## bench: the rigid-body algorithms (criterion), the flat-foot solve, the OP
+## bench: the rigid-body algorithms (criterion), the flat-foot and foot-rolling solves, the OP
 ## query, the controller tick and the SoT solver.
 bench: build
 	$(CARGO) bench -p exo-model --bench dynamics
 	./target/release/exo-opt bench problems/flatfoot.toml --runs 3
+	./target/release/exo-opt bench problems/footrolling.toml --runs 3
 	./target/release/exo-run bench op
 	./target/release/exo-run bench tick
 	./target/release/exo-run bench sot

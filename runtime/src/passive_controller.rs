@@ -85,7 +85,7 @@ impl Default for PassiveSettings {
             max_joint_acceleration: 200.0,
             bound_horizon: 0.05,
             pd_kp: 5000.0,
-            pd_kd: 100.0,
+            pd_kd: 50.0,
             feedforward: true,
             target_leak: 0.005,
         }

@@ -29,14 +29,11 @@ fn log3_inverts_the_rotation_vector() {
     }
 }
 
-#[test]
-fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
-    // At a collocation point, with the measured state and CoP equal to the
-    // reference, every task of SoT₁ is met by the nominal acceleration a*:
-    // p^d = p*, c̈^d = c̈*, zero feet and back errors.
-    let (art, model) = flatfoot();
-    let pb = Playback::new(art.clone(), 10.0, "flatfoot.bin").unwrap();
-    let mut ctl = controller(&model);
+/// At every mesh knot of the 10 s walk of `art`, with the measured state and CoP equal to the
+/// reference: p^d = p*, SoT₁ returns a*, zero feet task error. Returns the largest |q̈ − a*|.
+fn nominal_state_check(art: &exo_model::artifact::Artifact, model: &Model, origin: &str) -> f64 {
+    let pb = Playback::new(art.clone(), 10.0, origin).unwrap();
+    let mut ctl = controller(model);
     let mut r = pb.reference();
     let mut worst: f64 = 0.0;
     for (k, seg) in pb.segments().iter().enumerate() {
@@ -49,15 +46,45 @@ fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
             assert!((out.cop_desired[0] - r.cop[0]).abs() < 1e-9 && (out.cop_desired[1] - r.cop[1]).abs() < 1e-9);
             let err = out.qdd.iter().zip(&r.a).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
             worst = worst.max(err);
-            assert!(out.task_errors[0] < 1e-6, "segment {k} t {}: feet task error {}", kn.t, out.task_errors[0]);
+            assert!(
+                out.task_errors[0] < 1e-6,
+                "{origin} segment {k} ({}) t {}: feet task error {}",
+                dom.name,
+                kn.t,
+                out.task_errors[0]
+            );
         }
     }
+    worst
+}
+
+#[test]
+fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
+    // At a collocation point, with the measured state and CoP equal to the
+    // reference, every task of SoT₁ is met by the nominal acceleration a*:
+    // p^d = p*, c̈^d = c̈*, zero feet and back errors.
+    let (art, model) = flatfoot();
+    let worst = nominal_state_check(&art, &model, "flatfoot.bin");
+    assert!(worst < 0.05, "largest |q̈ − a*| {worst}");
+}
+
+#[test]
+fn on_the_nominal_rolling_feet_sot1_returns_the_nominal_acceleration() {
+    // The same on the foot-rolling gait (thesis §2.2.3): in CD both feet pitch about their
+    // edges, and the feet tasks (2.38)–(2.40), from forward kinematics of the reference,
+    // follow them exactly.
+    let (art, model) = common::footrolling();
+    let worst = nominal_state_check(&art, &model, "footrolling.bin");
+    eprintln!("footrolling: largest |q̈ − a*| {worst}");
     assert!(worst < 0.05, "largest |q̈ − a*| {worst}");
 }
 
 struct Run {
     fell_at: Option<f64>,
     max_com_error: f64,
+    /// Mean change of the total vertical ground force from one tick to the next, after 0.5 s
+    /// [N]: a chatter of the contacts at the tick rate shows here.
+    mean_force_jump: f64,
 }
 
 /// Plays `seconds` of the flat-foot walk on the nominal plant, the
@@ -69,7 +96,18 @@ fn walk(seconds: f64, settings: PassiveSettings) -> Run {
 
 fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantPerturbations) -> Run {
     let (art, model) = flatfoot();
-    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    walk_artifact(art, &model, seconds, settings, perturbations)
+}
+
+fn walk_artifact(
+    art: exo_model::artifact::Artifact,
+    model: &Model,
+    seconds: f64,
+    settings: PassiveSettings,
+    perturbations: PlantPerturbations,
+) -> Run {
+    let model = model.clone();
+    let pb = Playback::new(art, 10.0, "artifact").unwrap();
     let plant_settings = plant_settings();
     let mut plant = Plant::new(&model, None, plant_settings, perturbations).unwrap();
     let mut r = pb.reference();
@@ -78,7 +116,8 @@ fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantP
     let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", settings).unwrap();
     let dt = ctl.settings().dt;
     let z0 = r.q[2];
-    let mut run = Run { fell_at: None, max_com_error: 0.0 };
+    let mut run = Run { fell_at: None, max_com_error: 0.0, mean_force_jump: 0.0 };
+    let (mut prev_fz, mut jumps, mut n_jumps): (Option<f64>, f64, usize) = (None, 0.0, 0);
     for i in 0..(seconds / dt).round() as usize {
         let t = i as f64 * dt;
         pb.sample_into(t, &mut r);
@@ -92,12 +131,21 @@ fn walk_perturbed(seconds: f64, settings: PassiveSettings, perturbations: PlantP
         let tau = out.tau.clone();
         let c = plant.com();
         run.max_com_error = run.max_com_error.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
+        let fz: f64 = plant.foot_contact_forces().iter().map(|f| f[2]).sum();
+        if let Some(prev) = prev_fz
+            && t >= 0.5
+        {
+            jumps += (fz - prev).abs();
+            n_jumps += 1;
+        }
+        prev_fz = Some(fz);
         plant.step(&tau).unwrap();
         if plant.q()[2] < 0.5 * z0 || plant.non_foot_ground_contact() {
             run.fell_at = Some(t);
             break;
         }
     }
+    run.mean_force_jump = jumps / n_jumps.max(1) as f64;
     run
 }
 
@@ -107,6 +155,32 @@ fn walks_ten_seconds_of_the_flatfoot_gait() {
     let run = walk(10.0, PassiveSettings::default());
     assert_eq!(run.fell_at, None, "fell; CoM error {:.3} m", run.max_com_error);
     assert!(run.max_com_error < 0.03, "CoM error {:.4} m", run.max_com_error);
+}
+
+#[test]
+fn walks_ten_seconds_of_the_footrolling_gait() {
+    // STARTD, STARTS, 7 copies of [CD, CS] and its mirror, STOPCD, STOPS, STOPD: 9.93 s, the
+    // feet rolling on their edges in every CD (thesis §2.2.3). The default PD damping (50 N m s/rad)
+    // keeps the contacts calm (measured: the total ground force changes by 158 N per tick on
+    // average, the CoM tracks within 2.0 cm); at 100 N m s/rad the joint PD on the
+    // backward-difference velocity oscillates at the tick rate (948 N per tick) and the CoM errs
+    // by 5.3 cm: a test that the default is not back in that regime.
+    let (art, model) = common::footrolling();
+    let run = walk_artifact(art.clone(), &model, 10.0, PassiveSettings::default(), PlantPerturbations::default());
+    let stiff = PassiveSettings { pd_kd: 100.0, ..PassiveSettings::default() };
+    let chatter = walk_artifact(art, &model, 10.0, stiff, PlantPerturbations::default());
+    eprintln!(
+        "footrolling, ground-truth state: CoM error {:.4} m, force jump {:.0} N/tick; with k_d = 100: {:.4} m, {:.0} N/tick",
+        run.max_com_error, run.mean_force_jump, chatter.max_com_error, chatter.mean_force_jump
+    );
+    assert_eq!(run.fell_at, None, "fell; CoM error {:.3} m", run.max_com_error);
+    assert!(run.max_com_error < 0.03, "CoM error {:.4} m", run.max_com_error);
+    assert!(
+        run.mean_force_jump < 0.3 * chatter.mean_force_jump,
+        "{} N/tick with the default damping, {} N/tick with k_d = 100",
+        run.mean_force_jump,
+        chatter.mean_force_jump
+    );
 }
 
 #[test]
