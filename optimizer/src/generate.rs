@@ -29,7 +29,8 @@ pub struct Generated {
 }
 
 /// Transcribes and solves `problem` with Ipopt, from the kinematic guess or
-/// from the knots of `warm_start`, an artifact of the same transcription.
+/// from `warm_start`: its knots when it has the same transcription, else its
+/// domains resampled by name ([`warm_start_resampled`]).
 pub fn solve<'p>(
     problem: &'p Problem,
     warm_start: Option<&exo_model::artifact::Artifact>,
@@ -38,6 +39,9 @@ pub fn solve<'p>(
     let start = Instant::now();
     let mut nlp = Transcription::new(problem);
     if let Some(art) = warm_start {
+        // Read artifacts are validated; one built in memory may not be, and
+        // resampling relies on its structure (knots covering every domain).
+        art.validate().map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
         nlp.x0 = if same_transcription(&nlp.layout, art) {
             warm_start_from(&nlp.layout, art)?
         } else {

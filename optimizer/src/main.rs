@@ -32,7 +32,9 @@ enum Command {
         /// Output artifact (default generated/<problem name>.bin).
         #[arg(short, long)]
         output: Option<PathBuf>,
-        /// Start from the knots of an artifact of the same transcription.
+        /// Start from an artifact: its knots when it has the same transcription,
+        /// else its domains resampled by name (e.g. the flat-foot gait for the
+        /// foot-rolling problem).
         #[arg(long)]
         warm_start: Option<PathBuf>,
     },

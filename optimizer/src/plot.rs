@@ -349,6 +349,22 @@ impl SoleKinematics {
 /// The swing-foot sole in the XZ plane at [`SOLE_INSTANTS`] instants of each
 /// single-support domain, with the path of the sole frame origin and the
 /// ground (thesis Figure 2.6).
+/// The domains drawn for the swing of `frame` in single-support domain `j`:
+/// `j` lumped with its neighbours in which that foot rolls on an edge
+/// (toe-off before, heel strike after: the CD-CS-CD of thesis Fig. 2.6
+/// right), as `(first, last)` domain indices.
+pub fn swing_span(artifact: &Artifact, j: usize, frame: &str) -> (usize, usize) {
+    let rolls = |k: usize| {
+        artifact.domains[k]
+            .contacts
+            .iter()
+            .any(|ct| ct.frame == frame && matches!(ct.kind, ContactKind::HeelEdge | ContactKind::ToeEdge))
+    };
+    let first = if j > 0 && rolls(j - 1) { j - 1 } else { j };
+    let last = if j + 1 < artifact.domains.len() && rolls(j + 1) { j + 1 } else { j };
+    (first, last)
+}
+
 fn swing_panels(artifact: &Artifact, kin: &SoleKinematics) -> Vec<Panel> {
     let mut data = Data::new(&kin.model);
     let mut s = Sample::for_artifact(artifact);
@@ -360,17 +376,7 @@ fn swing_panels(artifact: &Artifact, kin: &SoleKinematics) -> Vec<Panel> {
             .filter(|&c| d.contacts.iter().all(|k| k.frame != artifact.contact_frames[c]));
         for c in swing {
             let frame = &artifact.contact_frames[c];
-            // The swing, lumped with the neighbouring domains in which the
-            // foot rolls on an edge (toe-off before, heel-strike after: the
-            // CD-CS-CD of thesis Fig. 2.6 right).
-            let rolls = |k: usize| {
-                artifact.domains[k]
-                    .contacts
-                    .iter()
-                    .any(|ct| ct.frame == *frame && matches!(ct.kind, ContactKind::HeelEdge | ContactKind::ToeEdge))
-            };
-            let first = if j > 0 && rolls(j - 1) { j - 1 } else { j };
-            let last = if j + 1 < artifact.domains.len() && rolls(j + 1) { j + 1 } else { j };
+            let (first, last) = swing_span(artifact, j, frame);
             let (t0, t1) = (artifact.domains[first].t_start, {
                 let e = &artifact.domains[last];
                 e.t_start + e.duration

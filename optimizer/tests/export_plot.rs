@@ -404,3 +404,20 @@ fn plot_errors_name_the_file_and_do_not_panic() {
     let err = plot_artifact(&b, &out).unwrap_err();
     assert!(err.to_string().contains("no frame `nose`"), "{err}");
 }
+
+#[test]
+fn a_rolling_swing_is_drawn_with_its_toe_off_and_heel_strike() {
+    use exo_opt::plot::swing_span;
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let rolling = Artifact::read(root.join("generated/footrolling.bin")).unwrap();
+    let names: Vec<&str> = rolling.domains.iter().map(|d| d.name.as_str()).collect();
+    assert_eq!(names, ["STARTD", "STARTS", "CD", "CS", "STOPCD", "STOPS", "STOPD"]);
+    // CS: the right foot leaves its toe in CD and lands on its heel in STOPCD.
+    assert_eq!(swing_span(&rolling, 3, "right_sole"), (2, 4));
+    // STARTS: flat lift-off from STARTD, heel strike in CD.
+    assert_eq!(swing_span(&rolling, 1, "left_sole"), (1, 2));
+    // STOPS: toe-off in STOPCD, flat landing in STOPD.
+    assert_eq!(swing_span(&rolling, 5, "left_sole"), (4, 5));
+    let flat = Artifact::read(root.join("generated/flatfoot.bin")).unwrap();
+    assert_eq!(swing_span(&flat, 2, "right_sole"), (2, 2));
+}

@@ -44,10 +44,18 @@ fn standing_still_solves_and_round_trips_as_an_artifact() {
         g.solution.info.iterations
     );
     assert!((w.solution.objective - g.solution.objective).abs() < 1e-3 * g.solution.objective.abs().max(1.0));
-    // A warm start from another transcription is refused.
-    let mut other = art.clone();
-    other.knots.pop();
-    assert!(solve(&pb, Some(&other), true).is_err());
+    // An invalid warm start (a knot missing) is refused, with an error.
+    let mut broken = art.clone();
+    broken.knots.pop();
+    let err = solve(&pb, Some(&broken), true).err().expect("refused");
+    assert!(err.to_string().contains("warm start"), "{err}");
+    // Another transcription (a finer mesh) is resampled domain by domain:
+    // it starts at the same posture and converges to the same point.
+    let finer = Problem::parse(pb.text.replace("intervals = 6", "intervals = 8"), &pb.path).unwrap();
+    let (r, nlp_r) = solve(&finer, Some(&art), true).unwrap();
+    assert!(r.solution.status.is_success(), "{}", r.solution.status);
+    assert_eq!(nlp_r.layout.points.len(), 2 * 8 + 1);
+    assert!((r.solution.objective - g.solution.objective).abs() < 0.05 * g.solution.objective.abs().max(1.0));
     let dir = std::env::temp_dir().join(format!("exo-generate-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("standing.bin");
