@@ -36,7 +36,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use exo_model::artifact::{Artifact, ArtifactError, ContactKind, Sample};
+use exo_model::artifact::{Artifact, ArtifactError, Sample};
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
     Data, ExternalWrench, ReferenceFrame, center_of_mass, center_of_mass_velocity, forward_kinematics_velocity,
@@ -625,12 +625,8 @@ pub fn check_named(artifact: &Artifact, origin: &str, settings: &CheckSettings) 
                 .iter()
                 .position(|f| model.frames[f.frame].name == c.frame)
                 .ok_or_else(|| mismatch(format!("domain `{}`: contact frame `{}` is no foot", d.name, c.frame)))?;
-            let edge = match c.kind {
-                ContactKind::HeelEdge => Edge::Heel,
-                ContactKind::ToeEdge => Edge::Toe,
-                ContactKind::Flat => Edge::Flat,
-                other => return Err(mismatch(format!("domain `{}`: unknown contact kind {other:?}", d.name))),
-            };
+            let edge = Edge::of_kind(c.kind)
+                .ok_or_else(|| mismatch(format!("domain `{}`: unknown contact kind {:?}", d.name, c.kind)))?;
             let expected = pd.contacts.iter().position(|&f| f == foot).map(|k| pd.edges[k]);
             if expected.is_some_and(|e| e != edge) {
                 return Err(mismatch(format!(

@@ -160,6 +160,7 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
                     }
                 }
             }
+            let in_cycle = pb.cycle.as_ref().is_some_and(|c| c.contains(&j));
             Domain {
                 name: d.spec.name.clone(),
                 t_start: times[a],
@@ -170,20 +171,12 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
                     .zip(&d.edges)
                     .map(|(&c, &edge)| Contact {
                         frame: model.frames[pb.feet[c].frame].name.clone(),
-                        kind: match edge {
-                            Edge::Flat => ContactKind::Flat,
-                            Edge::Heel => ContactKind::HeelEdge,
-                            Edge::Toe => ContactKind::ToeEdge,
-                        },
+                        kind: ContactKind::from(edge),
                     })
                     .collect(),
                 support_polygon: convex_hull(corners),
-                cyclic: pb.cycle.as_ref().is_some_and(|c| c.contains(&j)),
-                mirror: pb
-                    .cycle
-                    .as_ref()
-                    .is_some_and(|c| c.contains(&j))
-                    .then(|| MirrorSpec { perm: pb.symmetry.perm.clone(), sign: pb.symmetry.sign.clone() }),
+                cyclic: in_cycle,
+                mirror: in_cycle.then(|| MirrorSpec { perm: pb.symmetry.perm.clone(), sign: pb.symmetry.sign.clone() }),
             }
         })
         .collect();

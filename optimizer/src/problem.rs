@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use exo_model::artifact::ContactKind;
 use exo_model::{BaseKind, Data, FrameId, Model, SymmetryMap, forward_kinematics, frame_placement};
 
 /// A problem file could not be used: every variant names the file and field.
@@ -151,10 +152,26 @@ impl Edge {
     /// Position of the edge's centre along the sole's x axis, for a sole of
     /// length `length` (0 for a flat contact: the sole frame's origin).
     pub fn offset(self, length: f64) -> f64 {
-        match self {
-            Edge::Flat => 0.0,
-            Edge::Heel => -0.5 * length,
-            Edge::Toe => 0.5 * length,
+        ContactKind::from(self).point(length)[0]
+    }
+    /// The problem's contact for an artifact's contact kind, if it is one.
+    pub fn of_kind(kind: ContactKind) -> Option<Edge> {
+        match kind {
+            ContactKind::Flat => Some(Edge::Flat),
+            ContactKind::HeelEdge => Some(Edge::Heel),
+            ContactKind::ToeEdge => Some(Edge::Toe),
+            _ => None,
+        }
+    }
+}
+
+/// The artifact's contact kind of a problem's contact.
+impl From<Edge> for ContactKind {
+    fn from(edge: Edge) -> ContactKind {
+        match edge {
+            Edge::Flat => ContactKind::Flat,
+            Edge::Heel => ContactKind::HeelEdge,
+            Edge::Toe => ContactKind::ToeEdge,
         }
     }
 }

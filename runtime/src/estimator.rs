@@ -426,7 +426,7 @@ impl Estimator {
 
     /// One tick with the support foot's contact point `point` (sole frame, m) assumed still: the
     /// sole origin `[0, 0, 0]` for a flat foot, the centre of its heel edge `[−l/2, 0, 0]` or
-    /// toe edge `[l/2, 0, 0]` for a foot rolling on it (thesis §2.2.3, `playback::contact_point`).
+    /// toe edge `[l/2, 0, 0]` for a foot rolling on it (thesis §2.2.3, `ContactKind::point`).
     /// Changing the point (or the foot) re-anchors, continuously. Does not allocate. On error
     /// the previous estimate is kept.
     pub fn update_at(
@@ -504,16 +504,12 @@ impl Estimator {
         }
         forward_kinematics(model, &mut self.data, &self.q);
         let sole_rot = frame_placement(model, &self.data, self.feet[support].sole).rot;
-        let r_point = sole_rot.mul_vec(&vec3(point)).0;
+        let r_point = sole_rot.mul_vec(&vec3(point));
         let j = frame_jacobian(model, &mut self.data, self.feet[support].sole, ReferenceFrame::LocalWorldAligned);
         // Column c of the point's linear Jacobian: J_lin[:, c] + J_ang[:, c] × r.
         let col = |c: usize| {
-            let (w, l) = ([j[(3, c)], j[(4, c)], j[(5, c)]], [j[(0, c)], j[(1, c)], j[(2, c)]]);
-            [
-                l[0] + w[1] * r_point[2] - w[2] * r_point[1],
-                l[1] + w[2] * r_point[0] - w[0] * r_point[2],
-                l[2] + w[0] * r_point[1] - w[1] * r_point[0],
-            ]
+            let (w, l) = (vec3([j[(3, c)], j[(4, c)], j[(5, c)]]), vec3([j[(0, c)], j[(1, c)], j[(2, c)]]));
+            (l + w.cross(&r_point)).0
         };
         let mut rhs = [0.0; 3];
         let mut a = [[0.0; 3]; 3];

@@ -12,7 +12,7 @@ use exo_model::artifact::Artifact;
 use crate::estimator::{Estimator, EstimatorSettings, Footprint};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
-use crate::playback::{Playback, contact_point};
+use crate::playback::Playback;
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, TickRecord,
     plots::write_balance_plots,
@@ -192,7 +192,7 @@ pub fn play(
     {
         let support = r.contacts[0];
         let support_frame = &feet[support].frame;
-        let point = contact_point(r.contact_kinds[0], feet[support].length);
+        let point = r.contact_kinds[0].point(feet[support].length);
         let sole = model
             .frame_id(support_frame)
             .ok_or_else(|| setup(format!("{origin}: contact frame `{support_frame}` is not a frame of the model")))?;
@@ -261,7 +261,7 @@ pub fn play(
             c = k;
         }
         let support = r.contacts[c];
-        let point = contact_point(r.contact_kinds[c], feet[support].length);
+        let point = r.contact_kinds[c].point(feet[support].length);
         let start = Instant::now();
         let est = match estimator.update_at(plant.sensors(), support, point) {
             Ok(e) => e,

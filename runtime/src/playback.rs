@@ -360,21 +360,6 @@ impl Playback {
     }
 }
 
-/// The point of a contact in its sole frame (thesis §2.2.3): the sole
-/// origin for a flat contact, the centre of the heel edge `(−length/2, 0, 0)`
-/// or of the toe edge `(+length/2, 0, 0)` for a foot rolling on it — the
-/// point that stays still while the foot pitches about the edge. `length`
-/// is the sole's (`[feet.*] length` of the problem).
-pub fn contact_point(kind: ContactKind, length: f64) -> [f64; 3] {
-    match kind {
-        ContactKind::HeelEdge => [-0.5 * length, 0.0, 0.0],
-        ContactKind::ToeEdge => [0.5 * length, 0.0, 0.0],
-        // Flat, and any kind a newer format may add (a newer minor version
-        // is refused by the reader, so none reaches here).
-        _ => [0.0; 3],
-    }
-}
-
 /// The mirror image of each contact frame, by the `[symmetry]` name
 /// fragments of the problem the artifact was solved from (`left`/`right`
 /// by default).

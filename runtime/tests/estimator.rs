@@ -324,7 +324,7 @@ fn non_finite_inputs_are_errors_naming_the_signal() {
 fn rolling_on_an_edge(kind: exo_model::artifact::ContactKind, on_edge: bool) -> ([f64; 3], f64) {
     let (model, mut plant, mut est, q_stand) = setup(0.0);
     let ps = plant_settings();
-    let point = exo_run::playback::contact_point(kind, ps.feet[1].length);
+    let point = kind.point(ps.feet[1].length);
     let sign = if point[0] < 0.0 { 1.0 } else { -1.0 }; // toe up on the heel, heel up on the toe
     let mut data = Data::<f64>::new(&model);
     forward_kinematics(&model, &mut data, &q_stand);
@@ -399,7 +399,6 @@ fn a_foot_rolling_on_its_edge_is_supported_at_the_edge_centre() {
 /// `edges = false` the estimator is told the sole origin instead (the flat-foot assumption),
 /// judged on the same ticks.
 fn footrolling_run(ticks: usize, edges: bool) -> (Errors, Errors, usize, usize) {
-    use exo_run::playback::contact_point;
     let (art, model) = common::footrolling();
     let pb = Playback::new(art.clone(), 10.0, "footrolling.bin").unwrap();
     let ps = plant_settings();
@@ -413,7 +412,7 @@ fn footrolling_run(ticks: usize, edges: bool) -> (Errors, Errors, usize, usize) 
     let mut data = Data::<f64>::new(&model);
     let soles: Vec<_> = ps.feet.iter().map(|f| model.frame_id(&f.frame).unwrap()).collect();
     let mut support = r.contacts[0];
-    let mut point = contact_point(r.contact_kinds[0], feet[support].length);
+    let mut point = r.contact_kinds[0].point(feet[support].length);
     forward_kinematics(&model, &mut data, &r.q);
     let sole0 = frame_placement(&model, &data, soles[support]);
     let position = [sole0.trans.0[0], sole0.trans.0[1], 0.0];
@@ -439,7 +438,7 @@ fn footrolling_run(ticks: usize, edges: bool) -> (Errors, Errors, usize, usize) 
             support = c;
         }
         if let Some(i) = r.contacts.iter().position(|&c| c == support) {
-            point = contact_point(r.contact_kinds[i], feet[support].length);
+            point = r.contact_kinds[i].point(feet[support].length);
         }
         let e = est.update_at(plant.sensors(), support, if edges { point } else { [0.0; 3] }).unwrap();
         assert!(!plant.non_foot_ground_contact(), "fell at t = {t}");

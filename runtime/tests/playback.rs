@@ -9,7 +9,7 @@ use exo_model::artifact::{Artifact, ContactKind};
 use exo_model::spatial::Vec3;
 use exo_model::{Data, Model, forward_kinematics, frame_placement, parse_urdf};
 use exo_run::play::feet_of;
-use exo_run::playback::{Playback, PlaybackError, contact_point};
+use exo_run::playback::{Playback, PlaybackError};
 
 mod common;
 use common::{allocations, flatfoot};
@@ -49,7 +49,7 @@ fn assert_contacts_hold(art: &Artifact, model: &Model, pb: &Playback, what: &str
             for (&c, &kind) in r.contacts.iter().zip(&r.contact_kinds) {
                 let frame = &art.contact_frames[c];
                 let sole = frame_placement(model, &data, model.frame_id(frame).unwrap());
-                let p = sole.act_point(&Vec3(contact_point(kind, feet[c].length))).0;
+                let p = sole.act_point(&Vec3(kind.point(feet[c].length))).0;
                 let where_ =
                     format!("{what}: segment {k} ({}) t {i}/20, {frame} {kind:?}", art.domains[seg.domain].name);
                 assert!(p[2].abs() < 1e-3, "{where_}: contact point at z = {}", p[2]);

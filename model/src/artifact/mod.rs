@@ -139,6 +139,22 @@ pub enum ContactKind {
     ToeEdge,
 }
 
+impl ContactKind {
+    /// The contact point in the contact (sole) frame, for a sole of length
+    /// `length`: the frame's origin for a flat contact, the centre of the
+    /// heel edge `(−length/2, 0, 0)` or of the toe edge `(+length/2, 0, 0)`,
+    /// the point that stays still while the foot pitches about the edge
+    /// (thesis §2.2.3). Wrenches of an edge contact act there
+    /// (docs/artifact-format.md).
+    pub fn point(self, length: f64) -> [f64; 3] {
+        match self {
+            ContactKind::Flat => [0.0; 3],
+            ContactKind::HeelEdge => [-0.5 * length, 0.0, 0.0],
+            ContactKind::ToeEdge => [0.5 * length, 0.0, 0.0],
+        }
+    }
+}
+
 /// One contact of a domain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contact {
