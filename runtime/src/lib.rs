@@ -13,3 +13,4 @@ pub mod playback;
 pub mod qp;
 pub mod run_log;
 pub mod stack_of_tasks;
+pub mod toml_layers;

@@ -399,6 +399,39 @@ fn actuation_delay_postpones_the_torques() {
 }
 
 #[test]
+fn sensing_delay_returns_the_readings_of_earlier_ticks() {
+    let model = model();
+    let knee = model.actuated().position(|j| j.name == "left_knee").unwrap();
+    let run = |delay: usize| -> Vec<(f64, f64)> {
+        let mut pert = PlantPerturbations::default();
+        pert.sensing.delay_ticks = delay;
+        let mut p = plant(pert);
+        let mut q = model.neutral();
+        q[2] = 5.0;
+        q[model.joints[model.joint_id("left_knee").unwrap()].idx] = 0.5;
+        p.reset(&q, &vec![0.0; model.nv()]).unwrap();
+        let mut tau = vec![0.0; p.n_actuated()];
+        tau[knee] = 20.0;
+        (0..6)
+            .map(|_| {
+                p.step(&tau).unwrap();
+                (p.sensors().time, p.sensors().encoder_velocity[knee])
+            })
+            .collect()
+    };
+    let (now, late) = (run(0), run(2));
+    // The first two readings are those of the reset (time 0, at rest) …
+    for (t, v) in &late[..2] {
+        assert_eq!((*t, *v), (0.0, 0.0), "{late:?}");
+    }
+    // … then the undelayed sequence, two ticks late; the physics itself is not delayed.
+    for k in 2..6 {
+        assert_eq!(late[k], now[k - 2], "{late:?} vs {now:?}");
+    }
+    assert!(now[0].1 > 1e-3);
+}
+
+#[test]
 fn sensor_noise_is_seeded_and_deterministic() {
     let model = model();
     let mut pert = PlantPerturbations::default();

@@ -124,6 +124,8 @@ pub struct Plant {
     rng: NoiseRng,
     prev_encoder: Vec<f64>,
     readings: SensorReadings,
+    /// The readings of the last `sensing.delay_ticks` ticks before `readings`, oldest first.
+    sensing_delay: VecDeque<SensorReadings>,
     yaw: f64,
     q: Vec<f64>,
     v: Vec<f64>,
@@ -209,6 +211,7 @@ impl Plant {
             imu_adr: [0; 3],
             push_bodies: vec![],
             delay: VecDeque::new(),
+            sensing_delay: VecDeque::new(),
             rng: NoiseRng::new(0),
             prev_encoder: vec![],
             readings: SensorReadings {
@@ -435,6 +438,7 @@ impl Plant {
         let tick = self.settings.tick();
         self.prev_encoder = (0..self.n_act).map(|k| q[nb + k] - v[nb + k] * tick).collect();
         self.update_sensors();
+        self.sensing_delay = (0..self.perturbations.sensing.delay_ticks).map(|_| self.readings.clone()).collect();
         Ok(())
     }
 
@@ -536,7 +540,7 @@ impl Plant {
             quat
         };
         let forces = forces.into_iter().map(|f| f.map(|x| x + rng.gauss(noise.force))).collect();
-        self.readings = SensorReadings {
+        let readings = SensorReadings {
             time,
             encoder_position: enc,
             encoder_velocity: vel,
@@ -545,11 +549,17 @@ impl Plant {
             imu_acceleration: acc,
             foot_forces: forces,
         };
+        let previous = std::mem::replace(&mut self.readings, readings);
+        if !self.sensing_delay.is_empty() {
+            self.sensing_delay.push_back(previous);
+            self.sensing_delay.pop_front();
+        }
     }
 
-    /// The sensor readings of the last tick (or of the reset).
+    /// The sensor readings the controller gets: those of the last tick (or of the reset), or,
+    /// with a sensing delay of `n` ticks, those of `n` ticks before (the reset's until then).
     pub fn sensors(&self) -> &SensorReadings {
-        &self.readings
+        self.sensing_delay.front().unwrap_or(&self.readings)
     }
 
     /// Ground truth: the configuration in exo's convention (yaw continuous across ±π).

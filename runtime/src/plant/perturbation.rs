@@ -1,5 +1,5 @@
 //! Plant perturbations, all off by default: patient mass and inertia scaling, sensor noise,
-//! actuation delay, external pushes.
+//! actuation and sensing delays, external pushes.
 //!
 //! They perturb the *plant* only: the controller keeps its nominal model, as on the real robot
 //! where the patient model is an estimate (thesis §2.1.3) and the sensors are noisy (§2.1.2).
@@ -22,6 +22,9 @@
 //!
 //! [actuation]
 //! delay_ticks = 2       # the torques act this many control ticks late
+//!
+//! [sensing]
+//! delay_ticks = 1       # the controller reads the sensors this many ticks late
 //!
 //! [[push]]
 //! force = [60.0, 0.0, 0.0]   # N, world axes, at the body's CoM
@@ -85,6 +88,15 @@ pub struct ActuationDelay {
     pub delay_ticks: usize,
 }
 
+/// Sensing delay: measurement to controller.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensingDelay {
+    /// [`super::Plant::sensors`] returns the readings of this many control ticks ago (the
+    /// readings of the reset meanwhile).
+    pub delay_ticks: usize,
+}
+
 /// An external push: a constant force at a body's centre of mass during `[start, start + duration)`.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -113,6 +125,7 @@ pub struct PlantPerturbations {
     pub patient: PatientScaling,
     pub noise: SensorNoise,
     pub actuation: ActuationDelay,
+    pub sensing: SensingDelay,
     pub push: Vec<Push>,
 }
 
@@ -128,26 +141,8 @@ impl PlantPerturbations {
     /// From an optional TOML file and command-line overrides `key=value` (TOML syntax, dotted
     /// keys), each applied over the file in order.
     pub fn load(file: Option<&Path>, overrides: &[String]) -> Result<Self, PlantError> {
-        let mut table = match file {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .map_err(|e| PlantError::Perturbation(format!("{}: {e}", path.display())))?;
-                text.parse::<toml::Table>().map_err(|e| {
-                    PlantError::Perturbation(format!("{}: {}", path.display(), e.to_string().trim_end()))
-                })?
-            }
-            None => toml::Table::new(),
-        };
-        for o in overrides {
-            if !o.contains('=') {
-                return Err(PlantError::Perturbation(format!("override `{o}`: expected key=value")));
-            }
-            let t = o
-                .parse::<toml::Table>()
-                .map_err(|e| PlantError::Perturbation(format!("override `{o}`: {}", e.to_string().trim_end())))?;
-            merge(&mut table, t);
-        }
-        let origin = file.map(|p| p.display().to_string()).unwrap_or_else(|| "perturbations".into());
+        let (table, origin) =
+            crate::toml_layers::load(file, overrides, "perturbations").map_err(PlantError::Perturbation)?;
         let text = toml::to_string(&table).map_err(|e| PlantError::Perturbation(format!("{origin}: {e}")))?;
         Self::from_toml_str(&text, &origin)
     }
@@ -234,17 +229,6 @@ impl PlantPerturbations {
         }
         out.mass = out.joints.iter().map(|j| j.inertia.mass).sum();
         Ok(out)
-    }
-}
-
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
     }
 }
 
