@@ -48,6 +48,13 @@ enum Command {
         /// e.g. `--set patient.mass_scale=1.1`.
         #[arg(long = "set")]
         set: Vec<String>,
+        /// Controller gains (TOML, the fields of docs/passive-controller.md); the defaults
+        /// otherwise.
+        #[arg(long)]
+        gains: Option<std::path::PathBuf>,
+        /// A gain as a TOML dotted key, over --gains (repeatable), e.g. `--gain pd_kp=4000`.
+        #[arg(long = "gain")]
+        gain: Vec<String>,
         /// MCAP log of the run (docs/run-log.md).
         #[arg(long)]
         log: Option<std::path::PathBuf>,
@@ -229,6 +236,7 @@ fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Res
 struct PlayPaths {
     model: Option<std::path::PathBuf>,
     perturb: Option<std::path::PathBuf>,
+    gains: Option<std::path::PathBuf>,
     robot_model: Option<std::path::PathBuf>,
     log: Option<std::path::PathBuf>,
     plots: Option<std::path::PathBuf>,
@@ -240,6 +248,7 @@ fn play_command(
     duration: f64,
     paths: &PlayPaths,
     set: &[String],
+    gain: &[String],
     json: bool,
 ) -> anyhow::Result<bool> {
     use anyhow::Context;
@@ -258,13 +267,15 @@ fn play_command(
     let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
     let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
     let perturbations = exo_run::plant::PlantPerturbations::load(perturb, set)?;
+    let controller =
+        exo_run::passive_controller::PassiveSettings::load(paths.gains.as_deref(), gain).map_err(anyhow::Error::msg)?;
     let settings = exo_run::play::PlaySettings {
         duration,
         perturbations,
+        controller,
         robot,
         log: log.clone(),
         plots: plots.clone(),
-        ..Default::default()
     };
     let s = exo_run::play::play(art, &origin, &model, &settings)?;
     if json {
@@ -693,9 +704,9 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Play { artifact, duration, model, perturb, robot_model, set, log, plots, json } => {
-            let paths = PlayPaths { model, perturb, robot_model, log, plots };
-            match play_command(&artifact, duration, &paths, &set, json) {
+        Command::Play { artifact, duration, model, perturb, robot_model, set, gains, gain, log, plots, json } => {
+            let paths = PlayPaths { model, perturb, gains, robot_model, log, plots };
+            match play_command(&artifact, duration, &paths, &set, &gain, json) {
                 Ok(true) => ExitCode::SUCCESS,
                 Ok(false) => ExitCode::from(3),
                 Err(e) => {

@@ -26,8 +26,11 @@ use crate::stack_of_tasks::{
     HardConstraints, HierarchicalSolver, Level, SotDims, SotSettings, SotStatus, StackProblem,
 };
 
-/// Gains and limits of the passive controller.
-#[derive(Clone, Debug, PartialEq)]
+/// Gains and limits of the passive controller. From TOML ([`PassiveSettings::load`], `exo-run
+/// play --gains FILE --gain key=value`): every field optional, the defaults below, unknown keys
+/// refused.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct PassiveSettings {
     /// Control period [s].
     pub dt: f64,
@@ -92,6 +95,63 @@ impl Default for PassiveSettings {
     }
 }
 
+impl PassiveSettings {
+    /// From an optional TOML file and overrides `key=value` (TOML dotted keys, e.g.
+    /// `pd_kp=4000`), each applied over the file; the values checked. Errors name the file (or
+    /// the override) and the field.
+    pub fn load(file: Option<&std::path::Path>, overrides: &[String]) -> Result<PassiveSettings, String> {
+        let (table, origin) = crate::toml_layers::load(file, overrides, "controller gains")?;
+        let s: PassiveSettings =
+            table.try_into().map_err(|e: toml::de::Error| format!("{origin}: {}", e.to_string().trim_end()))?;
+        s.validate().map_err(|m| format!("{origin}: {m}"))?;
+        Ok(s)
+    }
+
+    /// Every gain finite and ≥ 0; the period, the acceleration bound and the horizon positive.
+    pub fn validate(&self) -> Result<(), String> {
+        let named = [
+            ("dt", self.dt),
+            ("dcm_kp[0]", self.dcm_kp[0]),
+            ("dcm_kp[1]", self.dcm_kp[1]),
+            ("dcm_ki[0]", self.dcm_ki[0]),
+            ("dcm_ki[1]", self.dcm_ki[1]),
+            ("dcm_kd[0]", self.dcm_kd[0]),
+            ("dcm_kd[1]", self.dcm_kd[1]),
+            ("dcm_integral_limit", self.dcm_integral_limit),
+            ("dcm_velocity_cutoff", self.dcm_velocity_cutoff),
+            ("admittance[0]", self.admittance[0]),
+            ("admittance[1]", self.admittance[1]),
+            ("feet_kp", self.feet_kp),
+            ("feet_kd", self.feet_kd),
+            ("back_kp", self.back_kp),
+            ("back_kd", self.back_kd),
+            ("posture_kp", self.posture_kp),
+            ("posture_kd", self.posture_kd),
+            ("max_joint_acceleration", self.max_joint_acceleration),
+            ("bound_horizon", self.bound_horizon),
+            ("pd_kp", self.pd_kp),
+            ("pd_kd", self.pd_kd),
+            ("target_leak", self.target_leak),
+        ];
+        for (k, v) in named {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{k} = {v} must be finite and ≥ 0"));
+            }
+        }
+        for (k, v) in [
+            ("dt", self.dt),
+            ("max_joint_acceleration", self.max_joint_acceleration),
+            ("bound_horizon", self.bound_horizon),
+            ("dcm_velocity_cutoff", self.dcm_velocity_cutoff),
+        ] {
+            if v <= 0.0 {
+                return Err(format!("{k} = {v} must be positive"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The measured state the controller runs on (from the estimator, or the
 /// simulator's ground truth in tests).
 #[derive(Clone, Copy, Debug)]
@@ -121,6 +181,60 @@ pub struct PassiveOutput {
     /// Task error `‖J q̈ − b‖` of each SoT₁ level at the solution.
     pub task_errors: [f64; 4],
     pub status: Option<SotStatus>,
+    /// Joint-limit bounds relaxed at this tick, and since the start (`joint_limit_bounds`).
+    pub relaxed_bounds: usize,
+    pub relaxed_bounds_total: usize,
+    /// How q̈ was obtained at this tick, and the ticks since the start that needed a fallback.
+    pub fallback: SotFallback,
+    pub fallbacks: usize,
+}
+
+/// How SoT₁'s q̈ was obtained at a tick.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub enum SotFallback {
+    /// The stack with every joint-limit bound (the normal case).
+    #[default]
+    None,
+    /// The stack failed with the joint-limit bounds: solved again with `|q̈| ≤ a_max` only.
+    AccelerationBoundOnly,
+    /// The stack failed again: q̈ is the posture task (2.45) clipped to the bounds.
+    PostureTask,
+}
+
+/// Bounds on one actuated joint's q̈ (thesis (2.29)) at position `q` and velocity `v`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointBounds {
+    pub lower: f64,
+    pub upper: f64,
+    /// The velocity bound, or the position bound, could not hold with the ones before it.
+    pub relaxed_velocity: bool,
+    pub relaxed_position: bool,
+}
+
+/// The bounds on an actuated joint's q̈ from its limits, thesis (2.29): the acceleration limit
+/// `|q̈| ≤ a_max`; the accelerations that bring the velocity within its limit after one tick `dt`;
+/// those that keep the position within its range over the horizon `h` (`q + v h + q̈ h²/2`).
+/// Where they cannot all hold (a joint already past a limit, or too fast to stop in time) they
+/// are relaxed in a fixed order, each kept only as far as the ones before it allow:
+/// acceleration (never relaxed: it is the drive's), then velocity, then position. A bound that
+/// cannot hold is replaced by the end of the interval kept so far nearest to it (the strongest
+/// braking the higher bounds allow), and reported. The interval is never empty.
+pub fn joint_limit_bounds(q: f64, v: f64, lim: &exo_model::JointLimits, a_max: f64, dt: f64, h: f64) -> JointBounds {
+    // [lo, hi] ∩ [l, u]; if empty, the end of [lo, hi] nearest to [l, u], twice.
+    let restrict = |lo: f64, hi: f64, l: f64, u: f64| -> (f64, f64, bool) {
+        let (nl, nu) = (lo.max(l), hi.min(u));
+        if nl <= nu {
+            (nl, nu, false)
+        } else if l > hi {
+            (hi, hi, true)
+        } else {
+            (lo, lo, true)
+        }
+    };
+    let (lo, hi, relaxed_velocity) = restrict(-a_max, a_max, (-lim.velocity - v) / dt, (lim.velocity - v) / dt);
+    let (lower, upper, relaxed_position) =
+        restrict(lo, hi, 2.0 * (lim.lower - q - v * h) / (h * h), 2.0 * (lim.upper - q - v * h) / (h * h));
+    JointBounds { lower, upper, relaxed_velocity, relaxed_position }
 }
 
 /// Errors of a tick.
@@ -187,6 +301,7 @@ impl PassiveController {
         back: &str,
         settings: PassiveSettings,
     ) -> Result<PassiveController, String> {
+        settings.validate().map_err(|m| format!("controller settings: {m}"))?;
         let frame =
             |name: &str| model.frame_id(name).ok_or_else(|| format!("no frame `{name}` in model {}", model.name));
         let feet: Vec<FrameId> = feet.iter().map(|f| frame(f)).collect::<Result<_, _>>()?;
@@ -366,41 +481,67 @@ impl PassiveController {
             }
             self.b[3][i] = r.a[i] + s.posture_kp * (r.q[i] - m.q[i]) + s.posture_kd * (r.v[i] - m.v[i]);
         }
-        // Joint position, velocity and acceleration limits of the actuated
-        // joints as bounds on q̈ (2.29): the acceleration bound, and the
-        // accelerations that keep the velocity within its limit after one
-        // tick and the position within its range over `bound_horizon`
-        // (q + v h + q̈ h²/2 ≤ q_max). Where the state already violates a
-        // limit and the bounds cross, their middle is imposed, within ±a_max.
+        // Joint position, velocity and acceleration limits of the actuated joints as bounds on
+        // q̈ (2.29), relaxed in a fixed order where they cannot all hold (`joint_limit_bounds`).
         let h = s.bound_horizon.max(s.dt);
+        let mut relaxed = 0;
         for &j in &self.actuated {
             let lim = &self.model.joints[self.joint_of[j]].limits;
-            let a = s.max_joint_acceleration;
-            let (q, v) = (m.q[j], m.v[j]);
-            let lo = (-a).max((-lim.velocity - v) / s.dt).max(2.0 * (lim.lower - q - v * h) / (h * h));
-            let hi = a.min((lim.velocity - v) / s.dt).min(2.0 * (lim.upper - q - v * h) / (h * h));
-            let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.5 * (lo + hi), 0.5 * (lo + hi)) };
-            self.lower[j] = lo.clamp(-a, a);
-            self.upper[j] = hi.clamp(-a, a).max(self.lower[j]);
+            let b = joint_limit_bounds(m.q[j], m.v[j], lim, s.max_joint_acceleration, s.dt, h);
+            self.lower[j] = b.lower;
+            self.upper[j] = b.upper;
+            relaxed += usize::from(b.relaxed_velocity) + usize::from(b.relaxed_position);
         }
+        self.out.relaxed_bounds = relaxed;
+        self.out.relaxed_bounds_total += relaxed;
         let levels = [
             Level::equalities(&self.a[0], &self.b[0]),
             Level::equalities(&self.a[1], &self.b[1]),
             Level::equalities(&self.a[2], &self.b[2]),
             Level::equalities(&self.a[3], &self.b[3]),
         ];
-        let problem = StackProblem {
-            n: nv,
-            hard: HardConstraints { lower: &self.lower, upper: &self.upper, ..HardConstraints::default() },
-            levels: &levels,
-        };
-        let status = self.solver.solve(&problem);
+        // The stack never fails at run time. Should the solver return no solution with the
+        // bounds (a non-empty box, so it should not), it is solved again with `|q̈| ≤ a_max` only;
+        // failing that, q̈ is the posture task (2.45) clipped to the bounds, finite and bounded.
+        // Each fallback is counted (`PassiveOutput::fallback`, `fallbacks`).
+        let mut status = SotStatus::NotSolved;
+        let mut fallback = SotFallback::None;
+        for attempt in [SotFallback::None, SotFallback::AccelerationBoundOnly] {
+            if attempt == SotFallback::AccelerationBoundOnly {
+                let a = s.max_joint_acceleration;
+                for &j in &self.actuated {
+                    self.lower[j] = -a;
+                    self.upper[j] = a;
+                }
+            }
+            let problem = StackProblem {
+                n: nv,
+                hard: HardConstraints { lower: &self.lower, upper: &self.upper, ..HardConstraints::default() },
+                levels: &levels,
+            };
+            status = self.solver.solve(&problem);
+            fallback = attempt;
+            if matches!(status, SotStatus::Solved | SotStatus::ProximalLimit) {
+                break;
+            }
+        }
         self.out.status = Some(status);
-        if !matches!(status, SotStatus::Solved | SotStatus::ProximalLimit) {
+        if matches!(status, SotStatus::Solved | SotStatus::ProximalLimit) {
+            self.out.qdd.copy_from_slice(self.solver.solution());
+        } else {
+            fallback = SotFallback::PostureTask;
+            for i in 0..nv {
+                self.out.qdd[i] = self.b[3][i].clamp(self.lower[i], self.upper[i]);
+            }
+        }
+        self.out.fallback = fallback;
+        if fallback != SotFallback::None {
+            self.out.fallbacks += 1;
+        }
+        if !self.out.qdd.iter().all(|x| x.is_finite()) {
             return Err(PassiveError::Solver(status));
         }
-        let qdd = self.solver.solution();
-        self.out.qdd.copy_from_slice(qdd);
+        let qdd = &self.out.qdd;
         for (l, (a, b)) in self.a.iter().zip(&self.b).enumerate() {
             let rows = b.len();
             let mut e2 = 0.0;

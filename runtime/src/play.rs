@@ -10,12 +10,12 @@ use exo_model::Model;
 use exo_model::artifact::Artifact;
 
 use crate::estimator::{Estimator, EstimatorSettings, Footprint};
-use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
+use crate::passive_controller::{Measured, PassiveController, PassiveSettings, SotFallback};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use crate::playback::Playback;
 use crate::run_log::{
-    BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, TickRecord,
-    plots::write_balance_plots,
+    BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, SotStatusRecord,
+    TickRecord, plots::write_balance_plots,
 };
 
 /// What to play and how.
@@ -93,6 +93,10 @@ pub struct PlaySummary {
     pub tick_us: TickStats,
     /// Why the run stopped early, if it did for another reason than a fall.
     pub stopped: Option<String>,
+    /// Ticks whose Stack of Tasks needed a fallback, and joint-limit bounds relaxed over the run
+    /// (`passive_controller::SotFallback`, `joint_limit_bounds`).
+    pub sot_fallbacks: usize,
+    pub relaxed_bounds: usize,
     /// Duration of every tick [µs] (estimator + controller), for `bench tick`.
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
@@ -235,6 +239,8 @@ pub fn play(
         max_cop_excursion_m: 0.0,
         tick_us: TickStats::default(),
         stopped: None,
+        sot_fallbacks: 0,
+        relaxed_bounds: 0,
         tick_times_us: Vec::new(),
     };
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
@@ -279,6 +285,8 @@ pub fn play(
             }
         };
         times.push(start.elapsed().as_secs_f64() * 1e6);
+        s.sot_fallbacks = out.fallbacks;
+        s.relaxed_bounds = out.relaxed_bounds_total;
         let tau = out.tau.clone();
         // Judge on the ground truth.
         let c = plant.com();
@@ -321,6 +329,14 @@ pub fn play(
                 tau: &out.tau,
                 contacts: &foot_records,
                 task_errors: &out.task_errors,
+                sot_status: SotStatusRecord {
+                    fallback: match out.fallback {
+                        SotFallback::None => 0,
+                        SotFallback::AccelerationBoundOnly => 1,
+                        SotFallback::PostureTask => 2,
+                    },
+                    relaxed_bounds: out.relaxed_bounds as u32,
+                },
                 estimator: EstimatorRecord {
                     base_position: [est.q[0], est.q[1], est.q[2]],
                     base_rpy: [est.q[3], est.q[4], est.q[5]],

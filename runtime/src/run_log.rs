@@ -32,7 +32,7 @@ use serde_json::Value;
 use json::JsonBuf;
 
 /// The channels of the log, in the order of [`Channel`]'s variants.
-pub const TOPICS: [&str; 13] = [
+pub const TOPICS: [&str; 14] = [
     "/reference/com",
     "/measured/com",
     "/reference/dcm",
@@ -44,6 +44,7 @@ pub const TOPICS: [&str; 13] = [
     "/control/tau",
     "/contact/forces",
     "/sot/task_errors",
+    "/sot/status",
     "/estimator",
     "/timing/tick",
 ];
@@ -68,13 +69,14 @@ pub enum Channel {
     Tau,
     ContactForces,
     TaskErrors,
+    SotStatus,
     Estimator,
     Tick,
 }
 
 impl Channel {
     /// Every channel, in [`TOPICS`] order.
-    pub const ALL: [Channel; 13] = [
+    pub const ALL: [Channel; 14] = [
         Channel::ReferenceCom,
         Channel::MeasuredCom,
         Channel::ReferenceDcm,
@@ -86,6 +88,7 @@ impl Channel {
         Channel::Tau,
         Channel::ContactForces,
         Channel::TaskErrors,
+        Channel::SotStatus,
         Channel::Estimator,
         Channel::Tick,
     ];
@@ -170,6 +173,16 @@ pub struct EstimatorRecord {
     pub omega: f64,
 }
 
+/// How the Stack of Tasks was solved at one tick (`passive_controller::SotFallback`, the
+/// joint-limit bounds relaxed by `passive_controller::joint_limit_bounds`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SotStatusRecord {
+    /// 0: the stack with every bound; 1: with the acceleration bound only; 2: the posture task.
+    pub fallback: u8,
+    /// Joint-limit bounds relaxed at this tick.
+    pub relaxed_bounds: u32,
+}
+
 /// Everything logged at one tick. Slices have the lengths of the
 /// corresponding [`RunLogConfig`] names.
 #[derive(Clone, Copy, Debug)]
@@ -190,6 +203,8 @@ pub struct TickRecord<'a> {
     pub contacts: &'a [FootContactRecord],
     /// Per SoT level, the norm of its task error (level units: m, rad, N…).
     pub task_errors: &'a [f64],
+    /// How the stack was solved.
+    pub sot_status: SotStatusRecord,
     /// Estimator outputs.
     pub estimator: EstimatorRecord,
     /// Wall-clock duration of the control tick (µs).
@@ -259,7 +274,7 @@ pub struct RunLog {
     path: PathBuf,
     tmp: PathBuf,
     writer: Option<Writer<BufWriter<File>>>,
-    channel_ids: [u16; 13],
+    channel_ids: [u16; TOPICS.len()],
     sequence: u32,
     ticks: u64,
     last_time_ns: Option<u64>,
@@ -327,7 +342,7 @@ impl RunLog {
             path: path.clone(),
             tmp,
             writer: None,
-            channel_ids: [0; 13],
+            channel_ids: [0; TOPICS.len()],
             sequence: 0,
             ticks: 0,
             last_time_ns: None,
@@ -452,6 +467,10 @@ impl RunLog {
                 }
             }
             Channel::TaskErrors => j.named(&self.levels, r.task_errors),
+            Channel::SotStatus => {
+                j.uint("fallback", u64::from(r.sot_status.fallback));
+                j.uint("relaxed_bounds", u64::from(r.sot_status.relaxed_bounds));
+            }
             Channel::Estimator => {
                 let e = &r.estimator;
                 j.vec3("base_position", &e.base_position);
@@ -614,6 +633,17 @@ fn schema(ch: Channel, config: &RunLogConfig) -> (&'static str, Value) {
                     .enumerate()
                     .map(|(i, n)| (n.clone(), number(&format!("level {i} `{n}`: ‖task error‖ (level units)"))))
                     .collect(),
+            ),
+        ),
+        Channel::SotStatus => (
+            "exo.SotStatus",
+            top_level(
+                "exo.SotStatus",
+                "How the Stack of Tasks was solved: fallback 0 (every joint-limit bound), 1 (acceleration bound only), 2 (posture task clipped to the bounds); joint-limit bounds relaxed",
+                vec![
+                    ("fallback".into(), integer("0: normal, 1: acceleration bound only, 2: posture task")),
+                    ("relaxed_bounds".into(), integer("joint-limit bounds relaxed at this tick")),
+                ],
             ),
         ),
         Channel::Estimator => (

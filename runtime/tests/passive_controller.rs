@@ -238,3 +238,195 @@ fn joint_position_and_velocity_limits_bound_the_accelerations() {
     let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
     assert!(out.qdd[knee.idx] <= bound + 1e-6, "knee q̈ {} above {bound}", out.qdd[knee.idx]);
 }
+
+#[test]
+fn dcm_feedback_and_admittance_follow_their_formulas_on_dcm_errors() {
+    // (2.18) p^d = p* − (1 + k_p/ω)(ξ* − ξ) − (k_i/ω) ∫(ξ* − ξ) + k_d (ξ̇* − ξ̇) and (2.19)
+    // c̈^d = c̈* + A (p − p^d), checked against the formulas evaluated here from the measured
+    // CoM and DCM the controller reports, on a state displaced from the reference (base moved
+    // and pushed sideways, CoP measured off the reference), over several ticks so that the
+    // integral and the filtered ξ̇ are exercised. Distinct gains per axis catch a swapped axis.
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let settings = PassiveSettings {
+        dcm_kp: [2.0, 5.0],
+        dcm_ki: [0.5, 1.5],
+        dcm_kd: [0.1, 0.2],
+        admittance: [20.0, 40.0],
+        ..PassiveSettings::default()
+    };
+    let (kp, ki, kd, a) = (settings.dcm_kp, settings.dcm_ki, settings.dcm_kd, settings.admittance);
+    let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", settings.clone()).unwrap();
+    let mut r = pb.reference();
+    let g = exo_model::model::STANDARD_GRAVITY;
+    let mut integral = [0.0; 2];
+    let mut xi_prev: Option<[f64; 2]> = None;
+    let mut xi_dot = [0.0; 2];
+    let dt = settings.dt;
+    let alpha = {
+        let rc = 1.0 / (2.0 * std::f64::consts::PI * settings.dcm_velocity_cutoff);
+        dt / (rc + dt)
+    };
+    let mut checked = 0;
+    for i in 0..40 {
+        let t = 0.6 + i as f64 * dt;
+        pb.sample_into(t, &mut r);
+        let (mut q, mut v) = (r.q.clone(), r.v.clone());
+        q[0] += 0.01 + 1e-4 * i as f64;
+        q[1] -= 0.02;
+        v[1] += 0.05 * (i as f64 * 0.3).sin();
+        let cop = [r.cop[0] + 0.015, r.cop[1] - 0.01];
+        let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop }).unwrap().clone();
+        let omega = (g / r.com[2]).sqrt();
+        // The measured DCM reported is c + ċ/ω of the measured state (2.8).
+        for k in 0..2 {
+            let e = r.dcm[k] - out.dcm[k];
+            assert!(e.abs() > 1e-3, "axis {k}: the test needs a DCM error, got {e}");
+            integral[k] = (integral[k] + e * dt).clamp(-settings.dcm_integral_limit, settings.dcm_integral_limit);
+            let raw = xi_prev.map_or(0.0, |p| (out.dcm[k] - p[k]) / dt);
+            xi_dot[k] += alpha * (raw - xi_dot[k]);
+            let xi_dot_ref = r.com_vel[k] + r.com_acc[k] / omega;
+            let p_d =
+                r.cop[k] - (1.0 + kp[k] / omega) * e - ki[k] / omega * integral[k] + kd[k] * (xi_dot_ref - xi_dot[k]);
+            let c_dd = r.com_acc[k] + a[k] * (cop[k] - p_d);
+            assert!((out.cop_desired[k] - p_d).abs() < 1e-12, "axis {k} tick {i}: p^d {} vs {p_d}", out.cop_desired[k]);
+            assert!(
+                (out.com_acc_desired[k] - c_dd).abs() < 1e-9,
+                "axis {k} tick {i}: c̈^d {} vs {c_dd}",
+                out.com_acc_desired[k]
+            );
+            checked += 1;
+        }
+        xi_prev = Some(out.dcm);
+    }
+    assert_eq!(checked, 80);
+}
+
+#[test]
+fn flipping_the_dcm_gain_moves_the_desired_cop_the_other_way() {
+    // With the CoM behind its reference (ξ* − ξ > 0), (2.18) puts p^d behind p* (so that the
+    // LIP accelerates the CoM forward), and the admittance (2.19) then asks a forward CoM
+    // acceleration when the measured CoP is at p*; a zero k_p leaves only the (1·e) term.
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let mut r = pb.reference();
+    pb.sample_into(1.0, &mut r);
+    let (mut q, v) = (r.q.clone(), r.v.clone());
+    q[0] -= 0.02;
+    let desired = |kp: f64| {
+        let s = PassiveSettings { dcm_kp: [kp, kp], ..PassiveSettings::default() };
+        let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", s).unwrap();
+        let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
+        (out.cop_desired[0] - r.cop[0], out.com_acc_desired[0] - r.com_acc[0])
+    };
+    let (dp3, da3) = desired(3.0);
+    let (dp0, _) = desired(0.0);
+    assert!(dp3 < dp0 && dp0 < 0.0, "p^d − p*: k_p = 3 {dp3}, k_p = 0 {dp0}");
+    assert!(da3 > 0.0, "c̈^d − c̈* = {da3}");
+}
+
+#[test]
+fn joint_limit_bounds_relax_position_then_velocity_never_acceleration() {
+    use exo_model::JointLimits;
+    use exo_run::passive_controller::joint_limit_bounds;
+    let lim = JointLimits { lower: -1.0, upper: 1.0, velocity: 2.0, effort: 100.0 };
+    let (a, dt, h) = (200.0, 1e-3, 0.05);
+    // Inside every limit: the intersection, nothing relaxed.
+    let b = joint_limit_bounds(0.0, 0.0, &lim, a, dt, h);
+    assert!(!b.relaxed_velocity && !b.relaxed_position);
+    assert_eq!((b.lower, b.upper), (-a, a));
+    // Past the upper position limit, at rest: the position bound asks < −a_max: relaxed to the
+    // strongest braking the acceleration limit allows.
+    let b = joint_limit_bounds(1.5, 0.0, &lim, a, dt, h);
+    assert!(b.relaxed_position && !b.relaxed_velocity);
+    assert_eq!((b.lower, b.upper), (-a, -a));
+    // Faster than the velocity limit by more than a_max·dt: the velocity bound is relaxed to
+    // −a_max, which the position bound (≤ −40 rad/s²) still admits.
+    let b = joint_limit_bounds(0.9, 3.0, &lim, a, dt, h);
+    assert!(b.relaxed_velocity && !b.relaxed_position, "{b:?}");
+    assert_eq!((b.lower, b.upper), (-a, -a));
+    // Past the lower limit but moving up, too fast: the velocity bound (brake) wins over the
+    // position bound (which would accelerate it up, away from the limit, at ≥ −20 rad/s²).
+    let b = joint_limit_bounds(-1.1, 2.5, &lim, a, dt, h);
+    assert!(b.relaxed_velocity && b.relaxed_position, "{b:?}");
+    assert_eq!((b.lower, b.upper), (-a, -a));
+    // Only slightly over the velocity limit: braking within a_max·dt brings it back.
+    let b = joint_limit_bounds(0.0, 2.05, &lim, a, dt, h);
+    assert!(!b.relaxed_velocity && !b.relaxed_position, "{b:?}");
+    assert!((b.upper - (2.0 - 2.05) / dt).abs() < 1e-9 && b.lower == -a, "{b:?}");
+    // Whatever the state, the interval is a non-empty subset of [−a_max, a_max].
+    for &(q, v) in &[(5.0, 50.0), (-5.0, -50.0), (0.99, 1.99), (f64::MAX, 0.0), (0.0, -1e9)] {
+        let b = joint_limit_bounds(q, v, &lim, a, dt, h);
+        assert!(-a <= b.lower && b.lower <= b.upper && b.upper <= a, "q {q} v {v}: {b:?}");
+    }
+}
+
+#[test]
+fn outside_its_limits_the_stack_still_returns_finite_bounded_accelerations() {
+    // Every actuated joint driven past a position limit and faster than its velocity limit,
+    // half of them towards the limit: the bounds cross, are relaxed (counted), and the stack
+    // returns finite accelerations within ±a_max on the actuated joints.
+    let (art, model) = flatfoot();
+    let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
+    let mut ctl = controller(&model);
+    let a_max = ctl.settings().max_joint_acceleration;
+    let mut r = pb.reference();
+    let mut total = 0;
+    for (n, t) in [0.2, 1.0, 2.3, 5.7].into_iter().enumerate() {
+        pb.sample_into(t, &mut r);
+        let (mut q, mut v) = (r.q.clone(), r.v.clone());
+        for (k, j) in model.actuated().enumerate() {
+            let l = j.limits;
+            let out_of_range = if (k + n) % 2 == 0 { l.upper + 0.05 } else { l.lower - 0.05 };
+            q[j.idx] = out_of_range;
+            v[j.idx] = if k % 3 == 0 { 1.5 * l.velocity } else { -1.5 * l.velocity };
+        }
+        let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
+        assert!(out.relaxed_bounds > 0, "t = {t}: nothing relaxed");
+        total += out.relaxed_bounds;
+        assert!(out.qdd.iter().all(|x| x.is_finite()), "t = {t}: {:?}", out.qdd);
+        for j in model.actuated() {
+            assert!(out.qdd[j.idx].abs() <= a_max + 1e-9, "t = {t} {}: q̈ {}", j.name, out.qdd[j.idx]);
+        }
+        assert!(out.tau.iter().all(|x| x.is_finite()));
+        for (k, j) in model.actuated().enumerate() {
+            assert!(out.tau[k].abs() <= j.limits.effort, "{}: τ {}", j.name, out.tau[k]);
+        }
+    }
+    assert_eq!(ctl.tick(&r, &Measured { q: &r.q.clone(), v: &r.v.clone(), cop: r.cop }).unwrap().relaxed_bounds, 0);
+    assert!(total > 0);
+}
+
+#[test]
+fn gains_come_from_toml_with_errors_naming_the_field() {
+    let dir = std::env::temp_dir().join(format!("exo-gains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("gains.toml");
+    std::fs::write(&file, "pd_kp = 4000.0\ndcm_kp = [2.0, 4.0]\n").unwrap();
+    let s = PassiveSettings::load(Some(&file), &["pd_kd=40".into()]).unwrap();
+    assert_eq!((s.pd_kp, s.pd_kd, s.dcm_kp), (4000.0, 40.0, [2.0, 4.0]));
+    assert_eq!(s.admittance, PassiveSettings::default().admittance);
+    let err = |text: &str, over: &[&str]| {
+        std::fs::write(&file, text).unwrap();
+        let over: Vec<String> = over.iter().map(|s| s.to_string()).collect();
+        PassiveSettings::load(Some(&file), &over).unwrap_err()
+    };
+    let e = err("pd_kpp = 1.0\n", &[]);
+    assert!(e.contains("gains.toml") && e.contains("pd_kpp"), "{e}");
+    let e = err("", &["pd_kp=-3"]);
+    assert!(e.contains("pd_kp = -3"), "{e}");
+    let e = err("dcm_kp = [1.0]\n", &[]);
+    assert!(e.contains("dcm_kp"), "{e}");
+    let e = err("", &["dt=0"]);
+    assert!(e.contains("dt"), "{e}");
+    let e = err("", &["feet_kp"]);
+    assert!(e.contains("key=value"), "{e}");
+    let e = err("pd_kp = \"stiff\"\n", &[]);
+    assert!(e.contains("pd_kp"), "{e}");
+    assert!(PassiveSettings::load(Some(&dir.join("missing.toml")), &[]).unwrap_err().contains("missing.toml"));
+    let bad = PassiveSettings { posture_kd: f64::NAN, ..PassiveSettings::default() };
+    let (_, model) = flatfoot();
+    let e = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", bad).err().unwrap();
+    assert!(e.contains("posture_kd"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use exo_run::run_log::{
     BalanceRecord, EstimatorRecord, FootContactRecord, MESSAGE_ENCODING, RunLog, RunLogConfig, RunLogError,
-    RunLogSummary, SCHEMA_ENCODING, TOPICS, TickRecord, plots,
+    RunLogSummary, SCHEMA_ENCODING, SotStatusRecord, TOPICS, TickRecord, plots,
 };
 use serde_json::{Value, json};
 
@@ -46,6 +46,7 @@ struct Tick {
     tau: Vec<f64>,
     contacts: Vec<FootContactRecord>,
     errors: Vec<f64>,
+    sot_status: SotStatusRecord,
     estimator: EstimatorRecord,
     duration_us: f64,
 }
@@ -81,6 +82,7 @@ fn tick_data(k: u64) -> Tick {
             FootContactRecord { in_contact: s > 0.0, force: [0.0, 0.0, 300.0 * s.max(0.0)], cop: [0.3 * t, -0.1, 0.0] },
         ],
         errors: vec![1e-9 * (1.0 + s * s), 1e-3 * c.abs(), 0.02 + 1e-12 * t],
+        sot_status: SotStatusRecord { fallback: (k % 3) as u8, relaxed_bounds: (k % 5) as u32 },
         estimator: EstimatorRecord {
             base_position: [0.3 * t, 0.05 * s, 1.0],
             base_rpy: [0.01 * s, 0.02 * c, 0.001 * t],
@@ -103,6 +105,7 @@ fn record(d: &Tick) -> TickRecord<'_> {
         tau: &d.tau,
         contacts: &d.contacts,
         task_errors: &d.errors,
+        sot_status: d.sot_status,
         estimator: d.estimator,
         tick_duration_us: d.duration_us,
     }
@@ -162,6 +165,7 @@ fn expected(topic: &str, k: u64) -> Value {
                 .collect(),
         ),
         "/sot/task_errors" => named(&cfg.sot_levels, &d.errors),
+        "/sot/status" => json!({"fallback": d.sot_status.fallback, "relaxed_bounds": d.sot_status.relaxed_bounds}),
         "/estimator" => json!({
             "base_position": v3(e.base_position),
             "base_rpy": {"roll": e.base_rpy[0], "pitch": e.base_rpy[1], "yaw": e.base_rpy[2]},
