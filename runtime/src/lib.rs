@@ -13,4 +13,5 @@ pub mod playback;
 pub mod qp;
 pub mod run_log;
 pub mod stack_of_tasks;
+pub mod sweep;
 pub mod toml_layers;

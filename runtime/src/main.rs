@@ -65,6 +65,53 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Robustness of the controller on one gait: the nominal walk, lateral pushes at evenly
+    /// spaced instants to either side, the patient's mass scaled; each a closed-loop walk of
+    /// `play` over the perturbations given (docs/passive-controller.md).
+    Sweep {
+        /// Trajectory artifact written by `exo-opt generate`.
+        artifact: std::path::PathBuf,
+        /// Walk duration [s].
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// The model simulated (URDF); the artifact must have been solved for it.
+        #[arg(long)]
+        model: Option<std::path::PathBuf>,
+        /// The robot-only URDF, so that the mass scaling applies to the patient's share only.
+        #[arg(long)]
+        robot_model: Option<std::path::PathBuf>,
+        /// Plant perturbations every case adds to (TOML, docs/plant.md), e.g. delays and noise.
+        #[arg(long)]
+        perturb: Option<std::path::PathBuf>,
+        /// A perturbation as a TOML dotted key, over --perturb (repeatable).
+        #[arg(long = "set")]
+        set: Vec<String>,
+        /// Controller gains (TOML); the defaults otherwise.
+        #[arg(long)]
+        gains: Option<std::path::PathBuf>,
+        /// A gain as a TOML dotted key, over --gains (repeatable).
+        #[arg(long = "gain")]
+        gain: Vec<String>,
+        /// Push force [N], lateral (±y), duration [s] and body.
+        #[arg(long, default_value_t = 150.0)]
+        push_force: f64,
+        #[arg(long, default_value_t = 0.1)]
+        push_duration: f64,
+        #[arg(long, default_value = "back")]
+        push_body: String,
+        /// Push start instants [s], comma separated (default 4.6, 4.7, …, 5.4).
+        #[arg(long, value_delimiter = ',')]
+        push_times: Option<Vec<f64>>,
+        /// Patient mass scales, comma separated (default 0.7, 0.8, 0.9, 1.1, 1.2, 1.3).
+        #[arg(long, value_delimiter = ',')]
+        mass_scales: Option<Vec<f64>>,
+        /// Worker threads (default: the machine's cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// One JSON object (every case and the counts) instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Feasible final times and velocities along the nominal CoM trajectory
     /// (thesis §4.2.1, Figures 4.4/4.5): CSV and PNG.
     FeasibleSet {
@@ -242,17 +289,24 @@ struct PlayPaths {
     plots: Option<std::path::PathBuf>,
 }
 
-/// `exo-run play`: `Ok(true)` when the walk completed without a fall.
-fn play_command(
+/// What `exo-run play` and `exo-run sweep` set up: the artifact, the model it is played on and
+/// the play settings.
+struct PlaySetup {
+    origin: String,
+    artifact: exo_model::artifact::Artifact,
+    model: exo_model::Model,
+    settings: exo_run::play::PlaySettings,
+}
+
+fn play_setup(
     path: &std::path::Path,
     duration: f64,
     paths: &PlayPaths,
     set: &[String],
     gain: &[String],
-    json: bool,
-) -> anyhow::Result<bool> {
+) -> anyhow::Result<PlaySetup> {
     use anyhow::Context;
-    let (model, perturb, log, plots) = (paths.model.as_deref(), paths.perturb.as_deref(), &paths.log, &paths.plots);
+    let (model, perturb) = (paths.model.as_deref(), paths.perturb.as_deref());
     let robot = match &paths.robot_model {
         Some(p) => Some(exo_model::load_urdf(p, exo_model::BaseKind::Floating)?),
         None => None,
@@ -262,8 +316,8 @@ fn play_command(
         None => None,
     };
     let origin = path.display().to_string();
-    let art = exo_run::play::read_artifact(path, model_text.as_deref())?;
-    let urdf = model_text.as_deref().unwrap_or(&art.model_urdf);
+    let artifact = exo_run::play::read_artifact(path, model_text.as_deref())?;
+    let urdf = model_text.as_deref().unwrap_or(&artifact.model_urdf);
     let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
     let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
     let perturbations = exo_run::plant::PlantPerturbations::load(perturb, set)?;
@@ -274,9 +328,23 @@ fn play_command(
         perturbations,
         controller,
         robot,
-        log: log.clone(),
-        plots: plots.clone(),
+        log: paths.log.clone(),
+        plots: paths.plots.clone(),
     };
+    Ok(PlaySetup { origin, artifact, model, settings })
+}
+
+/// `exo-run play`: `Ok(true)` when the walk completed without a fall.
+fn play_command(
+    path: &std::path::Path,
+    duration: f64,
+    paths: &PlayPaths,
+    set: &[String],
+    gain: &[String],
+    json: bool,
+) -> anyhow::Result<bool> {
+    let PlaySetup { origin, artifact: art, model, settings } = play_setup(path, duration, paths, set, gain)?;
+    let (log, plots) = (&paths.log, &paths.plots);
     let s = exo_run::play::play(art, &origin, &model, &settings)?;
     if json {
         println!("{}", serde_json::to_string(&s)?);
@@ -304,6 +372,49 @@ fn play_command(
         }
     }
     Ok(!s.fell && s.stopped.is_none())
+}
+
+/// `exo-run sweep`.
+fn sweep_command(
+    path: &std::path::Path,
+    duration: f64,
+    paths: &PlayPaths,
+    set: &[String],
+    gain: &[String],
+    sweep: &exo_run::sweep::SweepSettings,
+    json: bool,
+) -> anyhow::Result<()> {
+    let PlaySetup { origin, artifact, model, settings } = play_setup(path, duration, paths, set, gain)?;
+    let progress = |done: usize, total: usize| {
+        if done.is_multiple_of(5) || done == total {
+            eprintln!("sweep: {done}/{total} walks");
+        }
+    };
+    let r = exo_run::sweep::sweep(&artifact, &origin, &model, &settings, sweep, &progress)?;
+    if json {
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(());
+    }
+    println!("{origin}: {:.0} N for {:.2} s on `{}`", sweep.push_force, sweep.push_duration, sweep.push_body);
+    for c in &r.cases {
+        let outcome = match (c.fell_at_s, &c.stopped) {
+            (Some(t), _) => format!("FELL at {t:.2} s"),
+            (None, Some(why)) => format!("STOPPED ({why})"),
+            (None, None) => "walked".to_string(),
+        };
+        println!(
+            "  {:26} {:18} max CoM error {:6.3} m{}",
+            c.name,
+            outcome,
+            c.max_com_error_m,
+            if c.sot_fallbacks > 0 { format!(", {} SoT fallbacks", c.sot_fallbacks) } else { String::new() }
+        );
+    }
+    println!(
+        "pushes survived: {}/{}; patient mass scales walked: {}/{}",
+        r.pushes_walked, r.pushes, r.masses_walked, r.masses
+    );
+    Ok(())
 }
 
 fn report(result: anyhow::Result<()>) -> ExitCode {
@@ -714,6 +825,35 @@ fn main() -> ExitCode {
                     ExitCode::FAILURE
                 }
             }
+        }
+        Command::Sweep {
+            artifact,
+            duration,
+            model,
+            robot_model,
+            perturb,
+            set,
+            gains,
+            gain,
+            push_force,
+            push_duration,
+            push_body,
+            push_times,
+            mass_scales,
+            threads,
+            json,
+        } => {
+            let paths = PlayPaths { model, perturb, gains, robot_model, log: None, plots: None };
+            let defaults = exo_run::sweep::SweepSettings::default();
+            let sweep = exo_run::sweep::SweepSettings {
+                push_force,
+                push_duration,
+                push_body,
+                push_times: push_times.unwrap_or(defaults.push_times),
+                mass_scales: mass_scales.unwrap_or(defaults.mass_scales),
+                threads: threads.unwrap_or(defaults.threads),
+            };
+            report(sweep_command(&artifact, duration, &paths, &set, &gain, &sweep, json))
         }
         Command::FeasibleSet { out, samples, grid, nodes, continuous } => {
             report(feasible_set(&out, samples, grid, nodes, continuous))

@@ -153,3 +153,52 @@ fn play_refuses_a_domain_without_contacts() {
     let err = play(art, "flying.bin", &model, &PlaySettings::default()).unwrap_err().to_string();
     assert!(err.contains("flying.bin") && err.contains("STARTS") && err.contains("no contact"), "{err}");
 }
+
+#[test]
+fn sweep_reports_every_case_and_the_counts_and_gains_errors_name_the_field() {
+    let out = exo_run(&[
+        "sweep",
+        "generated/flatfoot.bin",
+        "--duration",
+        "3",
+        "--push-times",
+        "2.0",
+        "--push-force",
+        "100",
+        "--mass-scales",
+        "0.9,1.1",
+        "--robot-model",
+        "problems/atalante/atalante_patient_robot.urdf",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<&str> = v["cases"].as_array().unwrap().iter().map(|c| c["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        ["nominal", "push +y at 2.00 s", "push -y at 2.00 s", "patient mass × 0.90", "patient mass × 1.10"]
+    );
+    assert_eq!((v["pushes_walked"].as_u64(), v["pushes"].as_u64()), (Some(2), Some(2)));
+    assert_eq!((v["masses_walked"].as_u64(), v["masses"].as_u64()), (Some(2), Some(2)));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("sweep: 5/5 walks"));
+    // A bad gain is refused before any walk, naming it.
+    let out = exo_run(&["sweep", "generated/flatfoot.bin", "--gain", "pd_kp=-1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pd_kp = -1"));
+    let out = exo_run(&["play", "generated/flatfoot.bin", "--gain", "no_such_gain=1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no_such_gain"));
+}
+
+#[test]
+fn the_documented_latency_and_noise_file_loads() {
+    let p = exo_run::plant::PlantPerturbations::load(
+        Some(&root().join("problems/perturbations/latency_noise.toml")),
+        &["noise.seed=3".into()],
+    )
+    .unwrap();
+    assert_eq!((p.actuation.delay_ticks, p.sensing.delay_ticks, p.noise.seed), (3, 1, 3));
+    assert_eq!((p.noise.encoder, p.noise.gyro, p.noise.force), (1e-4, 0.01, 2.0));
+    let err = exo_run::plant::PlantPerturbations::load(None, &["sensing.delay_ticks=-1".into()]).unwrap_err();
+    assert!(err.to_string().contains("delay_ticks"), "{err}");
+}
