@@ -23,38 +23,45 @@ struct Cli {
     command: Command,
 }
 
+/// What `play` and `sweep` walk, on which plant, with which gains.
+#[derive(clap::Args)]
+struct WalkArgs {
+    /// Trajectory artifact written by `exo-opt generate`.
+    artifact: std::path::PathBuf,
+    /// Walk duration [s]: the start and stop domains once, and the
+    /// largest odd number of copies of the cyclic domain that fits.
+    #[arg(long, default_value_t = 10.0)]
+    duration: f64,
+    /// The model simulated (URDF); the artifact must have been solved for
+    /// it. Default: the model embedded in the artifact.
+    #[arg(long)]
+    model: Option<std::path::PathBuf>,
+    /// Plant perturbations (TOML, docs/plant.md); off by default.
+    #[arg(long)]
+    perturb: Option<std::path::PathBuf>,
+    /// The robot-only URDF (exoskeleton masses), so that the patient
+    /// mass and inertia scaling applies to the patient's share only.
+    #[arg(long)]
+    robot_model: Option<std::path::PathBuf>,
+    /// A perturbation as a TOML dotted key, over --perturb (repeatable),
+    /// e.g. `--set patient.mass_scale=1.1`.
+    #[arg(long = "set")]
+    set: Vec<String>,
+    /// Controller gains (TOML, the fields of docs/passive-controller.md); the defaults
+    /// otherwise.
+    #[arg(long)]
+    gains: Option<std::path::PathBuf>,
+    /// A gain as a TOML dotted key, over --gains (repeatable), e.g. `--gain pd_kp=4000`.
+    #[arg(long = "gain")]
+    gain: Vec<String>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Walk a gait artifact in closed loop on the simulated plant.
     Play {
-        /// Trajectory artifact written by `exo-opt generate`.
-        artifact: std::path::PathBuf,
-        /// Walk duration [s]: the start and stop domains once, and the
-        /// largest odd number of copies of the cyclic domain that fits.
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// The model simulated (URDF); the artifact must have been solved for
-        /// it. Default: the model embedded in the artifact.
-        #[arg(long)]
-        model: Option<std::path::PathBuf>,
-        /// Plant perturbations (TOML, docs/plant.md); off by default.
-        #[arg(long)]
-        perturb: Option<std::path::PathBuf>,
-        /// The robot-only URDF (exoskeleton masses), so that the patient
-        /// mass and inertia scaling applies to the patient's share only.
-        #[arg(long)]
-        robot_model: Option<std::path::PathBuf>,
-        /// A perturbation as a TOML dotted key, over --perturb (repeatable),
-        /// e.g. `--set patient.mass_scale=1.1`.
-        #[arg(long = "set")]
-        set: Vec<String>,
-        /// Controller gains (TOML, the fields of docs/passive-controller.md); the defaults
-        /// otherwise.
-        #[arg(long)]
-        gains: Option<std::path::PathBuf>,
-        /// A gain as a TOML dotted key, over --gains (repeatable), e.g. `--gain pd_kp=4000`.
-        #[arg(long = "gain")]
-        gain: Vec<String>,
+        #[command(flatten)]
+        walk: WalkArgs,
         /// MCAP log of the run (docs/run-log.md).
         #[arg(long)]
         log: Option<std::path::PathBuf>,
@@ -69,29 +76,8 @@ enum Command {
     /// spaced instants to either side, the patient's mass scaled; each a closed-loop walk of
     /// `play` over the perturbations given (docs/passive-controller.md).
     Sweep {
-        /// Trajectory artifact written by `exo-opt generate`.
-        artifact: std::path::PathBuf,
-        /// Walk duration [s].
-        #[arg(long, default_value_t = 10.0)]
-        duration: f64,
-        /// The model simulated (URDF); the artifact must have been solved for it.
-        #[arg(long)]
-        model: Option<std::path::PathBuf>,
-        /// The robot-only URDF, so that the mass scaling applies to the patient's share only.
-        #[arg(long)]
-        robot_model: Option<std::path::PathBuf>,
-        /// Plant perturbations every case adds to (TOML, docs/plant.md), e.g. delays and noise.
-        #[arg(long)]
-        perturb: Option<std::path::PathBuf>,
-        /// A perturbation as a TOML dotted key, over --perturb (repeatable).
-        #[arg(long = "set")]
-        set: Vec<String>,
-        /// Controller gains (TOML); the defaults otherwise.
-        #[arg(long)]
-        gains: Option<std::path::PathBuf>,
-        /// A gain as a TOML dotted key, over --gains (repeatable).
-        #[arg(long = "gain")]
-        gain: Vec<String>,
+        #[command(flatten)]
+        walk: WalkArgs,
         /// Push force [N], lateral (±y), duration [s] and body.
         #[arg(long, default_value_t = 150.0)]
         push_force: f64,
@@ -279,16 +265,6 @@ fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Res
     Ok(())
 }
 
-/// The files `exo-run play` reads and writes.
-struct PlayPaths {
-    model: Option<std::path::PathBuf>,
-    perturb: Option<std::path::PathBuf>,
-    gains: Option<std::path::PathBuf>,
-    robot_model: Option<std::path::PathBuf>,
-    log: Option<std::path::PathBuf>,
-    plots: Option<std::path::PathBuf>,
-}
-
 /// What `exo-run play` and `exo-run sweep` set up: the artifact, the model it is played on and
 /// the play settings.
 struct PlaySetup {
@@ -299,15 +275,13 @@ struct PlaySetup {
 }
 
 fn play_setup(
-    path: &std::path::Path,
-    duration: f64,
-    paths: &PlayPaths,
-    set: &[String],
-    gain: &[String],
+    walk: &WalkArgs,
+    log: Option<std::path::PathBuf>,
+    plots: Option<std::path::PathBuf>,
 ) -> anyhow::Result<PlaySetup> {
     use anyhow::Context;
-    let (model, perturb) = (paths.model.as_deref(), paths.perturb.as_deref());
-    let robot = match &paths.robot_model {
+    let (path, model, perturb) = (walk.artifact.as_path(), walk.model.as_deref(), walk.perturb.as_deref());
+    let robot = match &walk.robot_model {
         Some(p) => Some(exo_model::load_urdf(p, exo_model::BaseKind::Floating)?),
         None => None,
     };
@@ -320,31 +294,22 @@ fn play_setup(
     let urdf = model_text.as_deref().unwrap_or(&artifact.model_urdf);
     let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
     let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
-    let perturbations = exo_run::plant::PlantPerturbations::load(perturb, set)?;
-    let controller =
-        exo_run::passive_controller::PassiveSettings::load(paths.gains.as_deref(), gain).map_err(anyhow::Error::msg)?;
-    let settings = exo_run::play::PlaySettings {
-        duration,
-        perturbations,
-        controller,
-        robot,
-        log: paths.log.clone(),
-        plots: paths.plots.clone(),
-    };
+    let perturbations = exo_run::plant::PlantPerturbations::load(perturb, &walk.set)?;
+    let controller = exo_run::passive_controller::PassiveSettings::load(walk.gains.as_deref(), &walk.gain)
+        .map_err(anyhow::Error::msg)?;
+    let settings =
+        exo_run::play::PlaySettings { duration: walk.duration, perturbations, controller, robot, log, plots };
     Ok(PlaySetup { origin, artifact, model, settings })
 }
 
 /// `exo-run play`: `Ok(true)` when the walk completed without a fall.
 fn play_command(
-    path: &std::path::Path,
-    duration: f64,
-    paths: &PlayPaths,
-    set: &[String],
-    gain: &[String],
+    walk: &WalkArgs,
+    log: Option<std::path::PathBuf>,
+    plots: Option<std::path::PathBuf>,
     json: bool,
 ) -> anyhow::Result<bool> {
-    let PlaySetup { origin, artifact: art, model, settings } = play_setup(path, duration, paths, set, gain)?;
-    let (log, plots) = (&paths.log, &paths.plots);
+    let PlaySetup { origin, artifact: art, model, settings } = play_setup(walk, log.clone(), plots.clone())?;
     let s = exo_run::play::play(art, &origin, &model, &settings)?;
     if json {
         println!("{}", serde_json::to_string(&s)?);
@@ -375,16 +340,8 @@ fn play_command(
 }
 
 /// `exo-run sweep`.
-fn sweep_command(
-    path: &std::path::Path,
-    duration: f64,
-    paths: &PlayPaths,
-    set: &[String],
-    gain: &[String],
-    sweep: &exo_run::sweep::SweepSettings,
-    json: bool,
-) -> anyhow::Result<()> {
-    let PlaySetup { origin, artifact, model, settings } = play_setup(path, duration, paths, set, gain)?;
+fn sweep_command(walk: &WalkArgs, sweep: &exo_run::sweep::SweepSettings, json: bool) -> anyhow::Result<()> {
+    let PlaySetup { origin, artifact, model, settings } = play_setup(walk, None, None)?;
     let progress = |done: usize, total: usize| {
         if done.is_multiple_of(5) || done == total {
             eprintln!("sweep: {done}/{total} walks");
@@ -815,35 +772,15 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Play { artifact, duration, model, perturb, robot_model, set, gains, gain, log, plots, json } => {
-            let paths = PlayPaths { model, perturb, gains, robot_model, log, plots };
-            match play_command(&artifact, duration, &paths, &set, &gain, json) {
-                Ok(true) => ExitCode::SUCCESS,
-                Ok(false) => ExitCode::from(3),
-                Err(e) => {
-                    eprintln!("exo-run: error: {e:#}");
-                    ExitCode::FAILURE
-                }
+        Command::Play { walk, log, plots, json } => match play_command(&walk, log, plots, json) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::from(3),
+            Err(e) => {
+                eprintln!("exo-run: error: {e:#}");
+                ExitCode::FAILURE
             }
-        }
-        Command::Sweep {
-            artifact,
-            duration,
-            model,
-            robot_model,
-            perturb,
-            set,
-            gains,
-            gain,
-            push_force,
-            push_duration,
-            push_body,
-            push_times,
-            mass_scales,
-            threads,
-            json,
-        } => {
-            let paths = PlayPaths { model, perturb, gains, robot_model, log: None, plots: None };
+        },
+        Command::Sweep { walk, push_force, push_duration, push_body, push_times, mass_scales, threads, json } => {
             let defaults = exo_run::sweep::SweepSettings::default();
             let sweep = exo_run::sweep::SweepSettings {
                 push_force,
@@ -853,7 +790,7 @@ fn main() -> ExitCode {
                 mass_scales: mass_scales.unwrap_or(defaults.mass_scales),
                 threads: threads.unwrap_or(defaults.threads),
             };
-            report(sweep_command(&artifact, duration, &paths, &set, &gain, &sweep, json))
+            report(sweep_command(&walk, &sweep, json))
         }
         Command::FeasibleSet { out, samples, grid, nodes, continuous } => {
             report(feasible_set(&out, samples, grid, nodes, continuous))

@@ -369,26 +369,32 @@ fn a_push_changes_the_momentum_by_its_impulse() {
     assert!(p.q()[0] > 0.0 && p.q()[1] < 0.0, "the base moved: {:?}", &p.q()[..3]);
 }
 
-#[test]
-fn actuation_delay_postpones_the_torques() {
+/// Six ticks of 20 N m on the left knee of the robot in flight (the knee at 0.5 rad), under
+/// `pert`: what `read` takes of the plant after each tick.
+fn knee_kick<T>(pert: PlantPerturbations, read: impl Fn(&Plant, usize) -> T) -> Vec<T> {
     let model = model();
     let knee = model.actuated().position(|j| j.name == "left_knee").unwrap();
-    let run = |delay: usize| -> Vec<f64> {
+    let mut p = plant(pert);
+    let mut q = model.neutral();
+    q[2] = 5.0;
+    q[model.joints[model.joint_id("left_knee").unwrap()].idx] = 0.5;
+    p.reset(&q, &vec![0.0; model.nv()]).unwrap();
+    let mut tau = vec![0.0; p.n_actuated()];
+    tau[knee] = 20.0;
+    (0..6)
+        .map(|_| {
+            p.step(&tau).unwrap();
+            read(&p, knee)
+        })
+        .collect()
+}
+
+#[test]
+fn actuation_delay_postpones_the_torques() {
+    let run = |delay: usize| {
         let mut pert = PlantPerturbations::default();
         pert.actuation.delay_ticks = delay;
-        let mut p = plant(pert);
-        let mut q = model.neutral();
-        q[2] = 5.0;
-        q[model.joints[model.joint_id("left_knee").unwrap()].idx] = 0.5;
-        p.reset(&q, &vec![0.0; model.nv()]).unwrap();
-        let mut tau = vec![0.0; p.n_actuated()];
-        tau[knee] = 20.0;
-        (0..6)
-            .map(|_| {
-                p.step(&tau).unwrap();
-                p.v()[6 + knee]
-            })
-            .collect()
+        knee_kick(pert, |p, knee| p.v()[6 + knee])
     };
     let (now, late) = (run(0), run(3));
     assert!(now[0] > 1e-3);
@@ -400,33 +406,23 @@ fn actuation_delay_postpones_the_torques() {
 
 #[test]
 fn sensing_delay_returns_the_readings_of_earlier_ticks() {
-    let model = model();
-    let knee = model.actuated().position(|j| j.name == "left_knee").unwrap();
-    let run = |delay: usize| -> Vec<(f64, f64)> {
+    let run = |delay: usize| {
         let mut pert = PlantPerturbations::default();
         pert.sensing.delay_ticks = delay;
-        let mut p = plant(pert);
-        let mut q = model.neutral();
-        q[2] = 5.0;
-        q[model.joints[model.joint_id("left_knee").unwrap()].idx] = 0.5;
-        p.reset(&q, &vec![0.0; model.nv()]).unwrap();
-        let mut tau = vec![0.0; p.n_actuated()];
-        tau[knee] = 20.0;
-        (0..6)
-            .map(|_| {
-                p.step(&tau).unwrap();
-                (p.sensors().time, p.sensors().encoder_velocity[knee])
-            })
-            .collect()
+        knee_kick(pert, |p, knee| (p.sensors().time, p.sensors().encoder_velocity[knee], p.v()[6 + knee]))
     };
     let (now, late) = (run(0), run(2));
-    // The first two readings are those of the reset (time 0, at rest) …
-    for (t, v) in &late[..2] {
-        assert_eq!((*t, *v), (0.0, 0.0), "{late:?}");
+    // The physics is not delayed …
+    for k in 0..6 {
+        assert_eq!(late[k].2, now[k].2);
     }
-    // … then the undelayed sequence, two ticks late; the physics itself is not delayed.
+    // … the readings are: the first two are those of the reset (time 0, at rest), then the
+    // undelayed ones, two ticks late.
+    for r in &late[..2] {
+        assert_eq!((r.0, r.1), (0.0, 0.0), "{late:?}");
+    }
     for k in 2..6 {
-        assert_eq!(late[k], now[k - 2], "{late:?} vs {now:?}");
+        assert_eq!((late[k].0, late[k].1), (now[k - 2].0, now[k - 2].1), "{late:?} vs {now:?}");
     }
     assert!(now[0].1 > 1e-3);
 }
