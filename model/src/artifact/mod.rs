@@ -222,7 +222,8 @@ pub struct Knot {
     /// Actuated joint torques (2.6), one per [`Artifact::actuated`] coordinate.
     pub tau: Vec<f64>,
     /// One wrench per contact of the knot's domain, in its order: force then
-    /// moment about the contact frame origin, world axes.
+    /// moment about the contact point ([`ContactKind::point`]: the contact frame's origin for a
+    /// flat contact, the centre of the edge for a heel or toe contact), world axes.
     pub wrenches: Vec<[f64; 6]>,
     /// CoM c (2.7), world frame.
     pub com: [f64; 3],
