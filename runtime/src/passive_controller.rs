@@ -189,16 +189,17 @@ pub struct PassiveOutput {
     pub fallbacks: usize,
 }
 
-/// How SoT₁'s q̈ was obtained at a tick.
+/// How SoT₁'s q̈ was obtained at a tick; the discriminant is the code logged on `/sot/status`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[repr(u8)]
 pub enum SotFallback {
     /// The stack with every joint-limit bound (the normal case).
     #[default]
-    None,
+    None = 0,
     /// The stack failed with the joint-limit bounds: solved again with `|q̈| ≤ a_max` only.
-    AccelerationBoundOnly,
+    AccelerationBoundOnly = 1,
     /// The stack failed again: q̈ is the posture task (2.45) clipped to the bounds.
-    PostureTask,
+    PostureTask = 2,
 }
 
 /// Bounds on one actuated joint's q̈ (thesis (2.29)) at position `q` and velocity `v`.

@@ -10,7 +10,7 @@ use exo_model::Model;
 use exo_model::artifact::Artifact;
 
 use crate::estimator::{Estimator, EstimatorSettings, Footprint};
-use crate::passive_controller::{Measured, PassiveController, PassiveSettings, SotFallback};
+use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use crate::playback::Playback;
 use crate::run_log::{
@@ -329,14 +329,7 @@ pub fn play(
                 tau: &out.tau,
                 contacts: &foot_records,
                 task_errors: &out.task_errors,
-                sot_status: SotStatusRecord {
-                    fallback: match out.fallback {
-                        SotFallback::None => 0,
-                        SotFallback::AccelerationBoundOnly => 1,
-                        SotFallback::PostureTask => 2,
-                    },
-                    relaxed_bounds: out.relaxed_bounds as u32,
-                },
+                sot_status: SotStatusRecord { fallback: out.fallback as u8, relaxed_bounds: out.relaxed_bounds as u32 },
                 estimator: EstimatorRecord {
                     base_position: [est.q[0], est.q[1], est.q[2]],
                     base_rpy: [est.q[3], est.q[4], est.q[5]],
