@@ -15,3 +15,4 @@ pub mod run_log;
 pub mod stack_of_tasks;
 pub mod sweep;
 pub mod toml_layers;
+pub mod virtual_guides;
