@@ -13,6 +13,7 @@ pub mod playback;
 pub mod qp;
 pub mod run_log;
 pub mod stack_of_tasks;
+pub mod simulated_patient;
 pub mod sweep;
 pub mod toml_layers;
 pub mod virtual_guides;
