@@ -15,5 +15,6 @@ pub mod run_log;
 pub mod stack_of_tasks;
 pub mod simulated_patient;
 pub mod sweep;
+pub mod time_rescaling;
 pub mod toml_layers;
 pub mod virtual_guides;
