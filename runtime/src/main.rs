@@ -54,6 +54,21 @@ struct WalkArgs {
     /// A gain as a TOML dotted key, over --gains (repeatable), e.g. `--gain pd_kp=4000`.
     #[arg(long = "gain")]
     gain: Vec<String>,
+    /// The controller: `passive` (SoT₁ throughout, thesis §2.3), or `tr`, the split-leg
+    /// rehabilitation controller with Time Rescaling (thesis chapter 3,
+    /// docs/rehabilitation-controller.md).
+    #[arg(long, value_enum, default_value_t = ControllerArg::Passive)]
+    controller: ControllerArg,
+    /// The simulated patient (TOML, problems/patients/): a velocity profile (thesis (3.42)) or
+    /// torques in the plant; nominal when absent. Needs `--controller tr`.
+    #[arg(long)]
+    patient: Option<std::path::PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ControllerArg {
+    Passive,
+    Tr,
 }
 
 #[derive(Subcommand)]
@@ -156,6 +171,12 @@ enum BenchCommand {
         /// One JSON object with mean_us, p99_us, max_us (fastest of R) and the raw figures.
         #[arg(long)]
         json: bool,
+        /// The controller timed: `passive`, or `tr` (estimator + Virtual Guides + TR + SoT₂ + PD).
+        #[arg(long, value_enum, default_value_t = ControllerArg::Passive)]
+        controller: ControllerArg,
+        /// The simulated patient of `--controller tr` (problems/patients/).
+        #[arg(long)]
+        patient: Option<std::path::PathBuf>,
     },
     /// Per-tick time of the Optimal Planning query (Algorithm 1).
     ///
@@ -221,11 +242,25 @@ enum ProfileArg {
 }
 
 /// `exo-run bench tick`.
-fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Result<()> {
+fn bench_tick(
+    path: &std::path::Path,
+    repeats: usize,
+    json: bool,
+    controller: ControllerArg,
+    patient: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let origin = path.display().to_string();
     let art = exo_run::play::read_artifact(path, None)?;
     let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
-    let settings = exo_run::play::PlaySettings::default();
+    let mut settings = exo_run::play::PlaySettings::default();
+    if controller == ControllerArg::Tr {
+        settings.kind = exo_run::play::ControllerKind::Tr;
+        if let Some(p) = patient {
+            settings.patient = exo_run::simulated_patient::SimulatedPatient::load(p).map_err(anyhow::Error::msg)?;
+        }
+    } else if patient.is_some() {
+        anyhow::bail!("--patient needs --controller tr");
+    }
     let mut best: Vec<f64> = Vec::new();
     let mut raw: Vec<f64> = Vec::new();
     for run in 0..repeats {
@@ -246,13 +281,17 @@ fn bench_tick(path: &std::path::Path, repeats: usize, json: bool) -> anyhow::Res
         println!(
             "{}",
             serde_json::json!({
-                "ticks": best.len(), "repeats": repeats,
+                "ticks": best.len(), "repeats": repeats, "controller": format!("{controller:?}").to_lowercase(),
                 "mean_us": fast.mean, "p99_us": fast.p99, "max_us": fast.max,
                 "raw": { "mean_us": all.mean, "p99_us": all.p99, "max_us": all.max },
             })
         );
     } else {
-        println!("controller tick (estimator + SoT1 + PD) over {} ticks of {origin}, {repeats} walks:", best.len());
+        let what = match controller {
+            ControllerArg::Passive => "estimator + SoT1 + PD",
+            ControllerArg::Tr => "estimator + Virtual Guides + TR + SoT2 + PD",
+        };
+        println!("controller tick ({what}) over {} ticks of {origin}, {repeats} walks:", best.len());
         println!(
             "  per tick index, fastest of the {repeats} walks: mean {:7.1} us   p99 {:7.1} us   max {:7.1} us",
             fast.mean, fast.p99, fast.max
@@ -297,8 +336,30 @@ fn play_setup(
     let perturbations = exo_run::plant::PlantPerturbations::load(perturb, &walk.set)?;
     let controller = exo_run::passive_controller::PassiveSettings::load(walk.gains.as_deref(), &walk.gain)
         .map_err(anyhow::Error::msg)?;
-    let settings =
-        exo_run::play::PlaySettings { duration: walk.duration, perturbations, controller, robot, log, plots };
+    let kind = match walk.controller {
+        ControllerArg::Passive => exo_run::play::ControllerKind::Passive,
+        ControllerArg::Tr => exo_run::play::ControllerKind::Tr,
+    };
+    let patient = match &walk.patient {
+        Some(p) if kind == exo_run::play::ControllerKind::Passive => {
+            anyhow::bail!(
+                "--patient {} needs a rehabilitation controller (--controller tr): the passive controller plays the gait as it is",
+                p.display()
+            )
+        }
+        Some(p) => exo_run::simulated_patient::SimulatedPatient::load(p).map_err(anyhow::Error::msg)?,
+        None => exo_run::simulated_patient::SimulatedPatient::Nominal,
+    };
+    let settings = exo_run::play::PlaySettings {
+        duration: walk.duration,
+        perturbations,
+        controller,
+        kind,
+        patient,
+        robot,
+        log,
+        plots,
+    };
     Ok(PlaySetup { origin, artifact, model, settings })
 }
 
@@ -799,8 +860,8 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchCommand::Op { json, repeats, stress, nodes, artifact, ticks_csv } } => {
             report(bench_op(json, repeats, stress, nodes, artifact.as_deref(), ticks_csv.as_deref()))
         }
-        Command::Bench { what: BenchCommand::Tick { artifact, repeats, json } } => {
-            report(bench_tick(&artifact, repeats.max(1), json))
+        Command::Bench { what: BenchCommand::Tick { artifact, repeats, json, controller, patient } } => {
+            report(bench_tick(&artifact, repeats.max(1), json, controller, patient.as_deref()))
         }
         Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed } } => {
             report(bench_sot(json, stacks, repeats, seed))

@@ -162,6 +162,26 @@ pub struct Measured<'a> {
     pub cop: [f64; 2],
 }
 
+/// The swing leg of a single-support step under Virtual Guides (thesis §3.1, §3.2.1): given, the
+/// tick builds SoT₂ instead of SoT₁, and the swing joints get `tau` instead of the PD (2.46).
+#[derive(Clone, Copy, Debug)]
+pub struct SwingCommand<'a> {
+    /// The swing foot (index in the controller's feet): its pose task leaves level 0.
+    pub foot: usize,
+    /// Velocity indices of the swing leg's joints.
+    pub joints: &'a [usize],
+    /// The guide's set-point `P(σ)`, its velocity `T(σ) σ̇` and acceleration
+    /// `dT/dσ σ̇² + T σ̈` (swing-joint order).
+    pub q: &'a [f64],
+    pub v: &'a [f64],
+    pub a: &'a [f64],
+    /// Gains of the swing-joint task (3.30).
+    pub kp: f64,
+    pub kd: f64,
+    /// The swing torques (3.12).
+    pub tau: &'a [f64],
+}
+
 /// What the controller computed at a tick.
 #[derive(Clone, Debug, Default)]
 pub struct PassiveOutput {
@@ -309,7 +329,7 @@ impl PassiveController {
         let back = frame(back)?;
         let nv = model.nv();
         let actuated: Vec<usize> = model.actuated().map(|j| j.idx).collect();
-        let rows = [6 * feet.len(), 2, 3, nv];
+        let rows = [6 * feet.len() + nv, 2, 3, nv];
         let dims = SotDims {
             n: nv,
             max_levels: LEVELS,
@@ -370,6 +390,16 @@ impl PassiveController {
         &self.settings
     }
 
+    /// The output of the last tick.
+    pub fn output(&self) -> &PassiveOutput {
+        &self.out
+    }
+
+    /// Whether a tick has run since the start (or the last reset): the targets are then set.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     /// Restarts the joint-target integrator and the DCM integral.
     pub fn reset(&mut self) {
         self.started = false;
@@ -379,7 +409,36 @@ impl PassiveController {
 
     /// One control tick: reference `r` at this instant, measured state `m`.
     pub fn tick(&mut self, r: &Reference, m: &Measured<'_>) -> Result<&PassiveOutput, PassiveError> {
+        self.tick_with_swing(r, m, None)
+    }
+
+    /// One control tick; with `swing`, the single-support stack SoT₂ of thesis §3.2.1: level 0
+    /// is the support foot's pose and the swing joints' task (3.29)–(3.31), whose reference
+    /// acceleration `q̈^sw* = a + K_p (P(σ) − q_t) + K_d (T σ̇ − q̇_t)` is on the previous targets;
+    /// levels 1–3 as in SoT₁; the swing joints' torques are `swing.tau` and the support leg's
+    /// the PD (3.32) on the integrated targets.
+    pub fn tick_with_swing(
+        &mut self,
+        r: &Reference,
+        m: &Measured<'_>,
+        swing: Option<&SwingCommand<'_>>,
+    ) -> Result<&PassiveOutput, PassiveError> {
         let nv = self.model.nv();
+        if let Some(sw) = swing
+            && (sw.foot >= self.feet.len()
+                || sw.q.len() != sw.joints.len()
+                || sw.v.len() != sw.joints.len()
+                || sw.a.len() != sw.joints.len()
+                || sw.tau.len() != sw.joints.len()
+                || sw.joints.iter().any(|&j| j >= nv))
+        {
+            return Err(PassiveError::NonFinite("swing command (inconsistent sizes)"));
+        }
+        if let Some(sw) = swing
+            && !(sw.q.iter().chain(sw.v).chain(sw.a).chain(sw.tau).all(|x| x.is_finite()))
+        {
+            return Err(PassiveError::NonFinite("swing command"));
+        }
         if m.q.iter().any(|x| !x.is_finite()) {
             return Err(PassiveError::NonFinite("q"));
         }
@@ -419,8 +478,15 @@ impl PassiveController {
             // Admittance (2.19): c̈^d = c̈* + A (p − p^d).
             cdd_d[i] = r.com_acc[i] + s.admittance[i] * (m.cop[i] - p_d[i]);
         }
-        // Level 0: feet poses (2.38)–(2.40).
+        // Level 0: feet poses (2.38)–(2.40); with a swing command, the swing foot's rows are the
+        // swing joints' instead (3.29)–(3.31).
+        let mut rows0 = 0;
         for (k, &f) in self.feet.iter().enumerate() {
+            if let Some(sw) = swing
+                && sw.foot == k
+            {
+                continue;
+            }
             let x = frame_placement(&self.model, &self.data, f);
             let vel = frame_velocity(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
             let drift = frame_jacobian_drift(&self.model, &self.data, f, ReferenceFrame::LocalWorldAligned);
@@ -434,11 +500,24 @@ impl PassiveController {
             for i in 0..6 {
                 let e = if i < 3 { ep[i] } else { er[i - 3] };
                 let target = na6[i] + s.feet_kp * e + s.feet_kd * (nv6[i] - cur[i]);
-                self.b[0][6 * k + i] = target - d6[i];
+                self.b[0][rows0 + i] = target - d6[i];
                 for j in 0..nv {
-                    self.a[0][(6 * k + i) * nv + j] = jac[(i, j)];
+                    self.a[0][(rows0 + i) * nv + j] = jac[(i, j)];
                 }
             }
+            rows0 += 6;
+        }
+        if let Some(sw) = swing {
+            for (i, &j) in sw.joints.iter().enumerate() {
+                let k = self.actuated.iter().position(|&a| a == j).unwrap_or(0);
+                let row = &mut self.a[0][(rows0 + i) * nv..(rows0 + i + 1) * nv];
+                row.fill(0.0);
+                row[j] = 1.0;
+                let (q_t, v_t) =
+                    if self.started { (self.out.q_target[k], self.out.v_target[k]) } else { (m.q[j], m.v[j]) };
+                self.b[0][rows0 + i] = sw.a[i] + sw.kp * (sw.q[i] - q_t) + sw.kd * (sw.v[i] - v_t);
+            }
+            rows0 += sw.joints.len();
         }
         // Level 2 first (it needs the data of the measured state before
         // the CoM Jacobian overwrites data.j): back orientation (2.43)–(2.44).
@@ -496,7 +575,7 @@ impl PassiveController {
         self.out.relaxed_bounds = relaxed;
         self.out.relaxed_bounds_total += relaxed;
         let levels = [
-            Level::equalities(&self.a[0], &self.b[0]),
+            Level::equalities(&self.a[0][..rows0 * nv], &self.b[0][..rows0]),
             Level::equalities(&self.a[1], &self.b[1]),
             Level::equalities(&self.a[2], &self.b[2]),
             Level::equalities(&self.a[3], &self.b[3]),
@@ -544,7 +623,7 @@ impl PassiveController {
         }
         let qdd = &self.out.qdd;
         for (l, (a, b)) in self.a.iter().zip(&self.b).enumerate() {
-            let rows = b.len();
+            let rows = if l == 0 { rows0 } else { b.len() };
             let mut e2 = 0.0;
             for i in 0..rows {
                 let r: f64 = (0..nv).map(|j| a[i * nv + j] * qdd[j]).sum::<f64>() - b[i];
@@ -570,7 +649,10 @@ impl PassiveController {
             self.out.v_target[k] = r.v[j] + self.dev_v[k];
             let joint = &self.model.joints[self.joint_of[j]];
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
-            let tau = ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]);
+            let tau = match swing.and_then(|sw| sw.joints.iter().position(|&x| x == j).map(|i| sw.tau[i])) {
+                Some(t) => t,
+                None => ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]),
+            };
             let lim = joint.limits.effort;
             self.out.tau[k] = tau.clamp(-lim, lim);
         }

@@ -13,10 +13,14 @@ use crate::estimator::{Estimator, EstimatorSettings, Footprint};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use crate::playback::Playback;
+use crate::rehabilitation_controller::{
+    RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord, Synchronisation,
+};
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, SotStatusRecord,
-    TickRecord, plots::write_balance_plots,
+    TickRecord, VirtualGuidesRecord, plots::write_balance_plots,
 };
+use crate::simulated_patient::SimulatedPatient;
 
 /// What to play and how.
 #[derive(Clone, Debug)]
@@ -25,6 +29,11 @@ pub struct PlaySettings {
     /// [`Playback::new`]).
     pub duration: f64,
     pub controller: PassiveSettings,
+    /// Which controller: the passive one, or the split-leg rehabilitation controller with a
+    /// synchronisation strategy (thesis chapter 3).
+    pub kind: ControllerKind,
+    /// The simulated patient of the rehabilitation controller (thesis §3.3.1).
+    pub patient: SimulatedPatient,
     pub perturbations: PlantPerturbations,
     /// The robot-only model (exoskeleton masses), so that patient scaling
     /// applies to the patient's share of each body only (docs/plant.md);
@@ -41,10 +50,31 @@ impl Default for PlaySettings {
         PlaySettings {
             duration: 10.0,
             controller: PassiveSettings::default(),
+            kind: ControllerKind::Passive,
+            patient: SimulatedPatient::Nominal,
             perturbations: PlantPerturbations::default(),
             robot: None,
             log: None,
             plots: None,
+        }
+    }
+}
+
+/// The controller of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// The passive controller (SoT₁ throughout, thesis §2.3).
+    Passive,
+    /// The split-leg rehabilitation controller with Time Rescaling (thesis chapter 3).
+    Tr,
+}
+
+impl ControllerKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Passive => "passive",
+            ControllerKind::Tr => "tr",
         }
     }
 }
@@ -97,9 +127,20 @@ pub struct PlaySummary {
     /// (`passive_controller::SotFallback`, `joint_limit_bounds`).
     pub sot_fallbacks: usize,
     pub relaxed_bounds: usize,
+    /// `passive` or `tr`, and the simulated patient.
+    pub controller: &'static str,
+    pub patient: String,
+    /// Per single-support step of the rehabilitation controller (empty for `passive`).
+    pub per_step: Vec<StepRecord>,
     /// Duration of every tick [µs] (estimator + controller), for `bench tick`.
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
+}
+
+/// The controller of a run: the passive one, or the split-leg one that owns it.
+enum Controller {
+    Passive(Box<PassiveController>),
+    Split(Box<RehabilitationController>),
 }
 
 /// Errors before the run can start.
@@ -184,9 +225,27 @@ pub fn play(
     let mut estimator = Estimator::new(model, EstimatorSettings::from_plant(&plant_settings))
         .map_err(|e| setup(format!("estimator: {e}")))?;
     let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
-    let mut ctl = PassiveController::new(model, &frames, &plant_settings.imu_frame, settings.controller.clone())
+    let passive = PassiveController::new(model, &frames, &plant_settings.imu_frame, settings.controller.clone())
         .map_err(|e| setup(format!("controller: {e}")))?;
-    let dt = ctl.settings().dt;
+    let dt = passive.settings().dt;
+    let mut ctl = match settings.kind {
+        ControllerKind::Passive => Controller::Passive(Box::new(passive)),
+        ControllerKind::Tr => Controller::Split(Box::new(
+            RehabilitationController::new(
+                model,
+                settings.robot.as_ref(),
+                &pb,
+                passive,
+                settings.patient.clone(),
+                feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect(),
+                RehabilitationSettings {
+                    synchronisation: Synchronisation::TimeRescaling,
+                    ..RehabilitationSettings::default()
+                },
+            )
+            .map_err(|e| setup(format!("controller: {e}")))?,
+        )),
+    };
     let mut r = pb.reference();
     pb.sample_into(0.0, &mut r);
     plant.reset(&r.q, &r.v).map_err(|e| setup(format!("plant: {e}")))?;
@@ -241,6 +300,9 @@ pub fn play(
         stopped: None,
         sot_fallbacks: 0,
         relaxed_bounds: 0,
+        controller: settings.kind.name(),
+        patient: settings.patient.describe(),
+        per_step: Vec::new(),
         tick_times_us: Vec::new(),
     };
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
@@ -249,7 +311,11 @@ pub fn play(
     let threshold = estimator.settings().contact_threshold;
     for i in 0..ticks {
         let t = i as f64 * dt;
-        pb.sample_into(t, &mut r);
+        // The passive controller plays the walk at the real time; the split-leg controller keeps
+        // its own clock (the nominal time its schedule reached), and `r` is its last reference.
+        if matches!(ctl, Controller::Passive(_)) {
+            pb.sample_into(t, &mut r);
+        }
         // The support foot of §2.1.1 (the estimator's still contact) is the reference's first
         // contact, unless its force sensors say it is unloaded while another contact of the
         // reference is loaded (a trailing toe leaving before the plan): then that one. Its
@@ -277,11 +343,20 @@ pub fn play(
             }
         };
         let cop = est.cop.map_or(r.cop, |c| [c[0], c[1]]);
-        let out = match ctl.tick(&r, &Measured { q: &est.q, v: &est.v, cop }) {
-            Ok(o) => o,
-            Err(e) => {
-                s.stopped = Some(format!("t = {t:.3} s: controller: {e}"));
-                break;
+        let measured_state = Measured { q: &est.q, v: &est.v, cop };
+        let ticked = match &mut ctl {
+            Controller::Passive(c) => c.tick(&r, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
+            Controller::Split(c) => c.tick(&pb, t, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
+        };
+        if let Err(e) = ticked {
+            s.stopped = Some(format!("t = {t:.3} s: controller: {e}"));
+            break;
+        }
+        let (out, schedule) = match &ctl {
+            Controller::Passive(c) => (c.output(), None),
+            Controller::Split(c) => {
+                r.copy_from(c.reference());
+                (c.passive().output(), Some(*c.state()))
             }
         };
         times.push(start.elapsed().as_secs_f64() * 1e6);
@@ -291,9 +366,9 @@ pub fn play(
         // Judge on the ground truth.
         let c = plant.com();
         s.max_com_error_m = s.max_com_error_m.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
-        if let Some(p) = plant.ground_truth_cop(1.0) {
-            s.max_cop_excursion_m = s.max_cop_excursion_m.max(outside(&polygons[r.segment], p));
-        }
+        let excursion = plant.ground_truth_cop(1.0).map_or(0.0, |p| outside(&polygons[r.segment], p));
+        s.max_cop_excursion_m = s.max_cop_excursion_m.max(excursion);
+        let split_step = schedule.filter(|st: &ScheduleState| st.split).map(|st| st.step);
         let reference =
             BalanceRecord { com: r.com, com_velocity: r.com_vel, dcm: r.dcm, cop: [r.cop[0], r.cop[1], 0.0] };
         let measured = BalanceRecord {
@@ -339,11 +414,35 @@ pub fn play(
                     omega: est.omega,
                 },
                 tick_duration_us: *times.last().unwrap_or(&0.0),
+                virtual_guides: schedule.filter(|st| st.split).map_or(VirtualGuidesRecord::default(), |st| {
+                    VirtualGuidesRecord {
+                        split: true,
+                        step: st.step as u32,
+                        sigma: st.sigma,
+                        sigma_dot: st.sigma_dot,
+                        sigma_dot_patient: st.sigma_dot_patient,
+                        length: st.length,
+                        t_r: st.t_r,
+                        rate: st.rate,
+                        pulls_on_ground: st.pulls_on_ground,
+                    }
+                }),
             };
             if let Err(e) = log.tick(&record) {
                 s.stopped = Some(e.to_string());
                 break;
             }
+        }
+        if let (Some(k), Controller::Split(c)) = (split_step, &mut ctl)
+            && let Some(rec) = c.steps_mut().iter_mut().rev().find(|x| x.step == k)
+        {
+            rec.cop_excursion_m = rec.cop_excursion_m.max(excursion);
+        }
+        if let Controller::Split(c) = &ctl
+            && let Err(e) = plant.set_patient_torques(c.patient_torques())
+        {
+            s.stopped = Some(format!("t = {t:.3} s: plant: {e}"));
+            break;
         }
         if let Err(e) = plant.step(&tau) {
             s.stopped = Some(format!("t = {t:.3} s: plant: {e}"));
@@ -353,15 +452,28 @@ pub fn play(
         if plant.q()[2] < 0.5 * z0 || plant.non_foot_ground_contact() {
             s.fell = true;
             s.fell_at_s = Some(t + dt);
+            if let Controller::Split(c) = &mut ctl
+                && let Some(rec) = c.steps_mut().last_mut()
+                && !rec.completed
+            {
+                rec.fell = true;
+            }
             break;
         }
     }
-    // Steps: single-support segments ended before the run did.
-    s.steps = pb
-        .segments()
-        .iter()
-        .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
-        .count();
+    if let Controller::Split(c) = &ctl {
+        s.per_step = c.steps().to_vec();
+    }
+    // Steps: single-support segments ended before the run did (for the split-leg controller,
+    // the steps its schedule completed).
+    s.steps = if let Controller::Split(c) = &ctl {
+        c.steps().iter().filter(|x| x.completed).count()
+    } else {
+        pb.segments()
+            .iter()
+            .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
+            .count()
+    };
     s.distance_m = plant.q()[0] - x0;
     s.tick_us = TickStats::of(&times);
     s.tick_times_us = times;

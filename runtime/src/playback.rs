@@ -86,6 +86,29 @@ pub struct Reference {
     sample: Sample,
 }
 
+impl Reference {
+    /// Copies `src` (a reference of the same walk) into `self` without allocating.
+    pub fn copy_from(&mut self, src: &Reference) {
+        self.t = src.t;
+        self.segment = src.segment;
+        self.domain = src.domain;
+        self.mirrored = src.mirrored;
+        self.q.copy_from_slice(&src.q);
+        self.v.copy_from_slice(&src.v);
+        self.a.copy_from_slice(&src.a);
+        self.tau.copy_from_slice(&src.tau);
+        self.com = src.com;
+        self.com_vel = src.com_vel;
+        self.com_acc = src.com_acc;
+        self.cop = src.cop;
+        self.dcm = src.dcm;
+        self.contacts.clear();
+        self.contacts.extend_from_slice(&src.contacts);
+        self.contact_kinds.clear();
+        self.contact_kinds.extend_from_slice(&src.contact_kinds);
+    }
+}
+
 /// The walk: segments and the artifact they play.
 #[derive(Clone, Debug)]
 pub struct Playback {

@@ -32,7 +32,7 @@ use serde_json::Value;
 use json::JsonBuf;
 
 /// The channels of the log, in the order of [`Channel`]'s variants.
-pub const TOPICS: [&str; 14] = [
+pub const TOPICS: [&str; 15] = [
     "/reference/com",
     "/measured/com",
     "/reference/dcm",
@@ -47,6 +47,7 @@ pub const TOPICS: [&str; 14] = [
     "/sot/status",
     "/estimator",
     "/timing/tick",
+    "/virtual_guides",
 ];
 
 /// Schema encoding of every channel.
@@ -72,11 +73,12 @@ pub enum Channel {
     SotStatus,
     Estimator,
     Tick,
+    VirtualGuides,
 }
 
 impl Channel {
     /// Every channel, in [`TOPICS`] order.
-    pub const ALL: [Channel; 14] = [
+    pub const ALL: [Channel; 15] = [
         Channel::ReferenceCom,
         Channel::MeasuredCom,
         Channel::ReferenceDcm,
@@ -91,6 +93,7 @@ impl Channel {
         Channel::SotStatus,
         Channel::Estimator,
         Channel::Tick,
+        Channel::VirtualGuides,
     ];
 
     /// The channel's topic.
@@ -183,6 +186,26 @@ pub struct SotStatusRecord {
     pub relaxed_bounds: u32,
 }
 
+/// The swing leg's schedule at one tick (thesis §3.1, the rehabilitation controller); all zero
+/// with `split` false for the passive controller and in double support.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct VirtualGuidesRecord {
+    /// The legs are split (single support under Virtual Guides).
+    pub split: bool,
+    /// Single-support step index.
+    pub step: u32,
+    /// σ, σ̇ (3.14) or the patient's, the patient's σ̇ᵘ, L_max.
+    pub sigma: f64,
+    pub sigma_dot: f64,
+    pub sigma_dot_patient: f64,
+    pub length: f64,
+    /// The nominal time reached t_r and its rate ṫ_r = σ̇ / ṡ (Time Rescaling (3.33)).
+    pub t_r: f64,
+    pub rate: f64,
+    /// The rescaled motion needs the ground to pull.
+    pub pulls_on_ground: bool,
+}
+
 /// Everything logged at one tick. Slices have the lengths of the
 /// corresponding [`RunLogConfig`] names.
 #[derive(Clone, Copy, Debug)]
@@ -209,6 +232,8 @@ pub struct TickRecord<'a> {
     pub estimator: EstimatorRecord,
     /// Wall-clock duration of the control tick (µs).
     pub tick_duration_us: f64,
+    /// The swing leg's schedule.
+    pub virtual_guides: VirtualGuidesRecord,
 }
 
 /// The reference and measured horizontal CoM, CoP and DCM over the run, for
@@ -488,6 +513,18 @@ impl RunLog {
                 j.uint("tick", self.ticks);
                 j.num("duration_us", r.tick_duration_us);
             }
+            Channel::VirtualGuides => {
+                let v = &r.virtual_guides;
+                j.boolean("split", v.split);
+                j.uint("step", u64::from(v.step));
+                j.num("sigma", v.sigma);
+                j.num("sigma_dot", v.sigma_dot);
+                j.num("sigma_dot_patient", v.sigma_dot_patient);
+                j.num("length", v.length);
+                j.num("t_r", v.t_r);
+                j.num("rate", v.rate);
+                j.boolean("pulls_on_ground", v.pulls_on_ground);
+            }
         }
     }
 
@@ -678,6 +715,27 @@ fn schema(ch: Channel, config: &RunLogConfig) -> (&'static str, Value) {
                 vec![
                     ("tick".into(), integer("tick index, from 0")),
                     ("duration_us".into(), number("wall-clock duration of the control tick (µs)")),
+                ],
+            ),
+        ),
+        Channel::VirtualGuides => (
+            "exo.VirtualGuides",
+            top_level(
+                "exo.VirtualGuides",
+                "The swing leg's schedule under Virtual Guides (thesis §3.1) and Time Rescaling (3.33); split false in double support and for the passive controller",
+                vec![
+                    ("split".into(), boolean("single support under Virtual Guides")),
+                    ("step".into(), integer("single-support step index, from 0")),
+                    ("sigma".into(), number("σ, arc length along the swing path P (rad)")),
+                    ("sigma_dot".into(), number("σ̇ (rad/s)")),
+                    (
+                        "sigma_dot_patient".into(),
+                        number("the patient's σ̇ᵘ (3.42), or σ̇ of (3.14) before clamping (rad/s)"),
+                    ),
+                    ("length".into(), number("L_max of the step's path (rad)")),
+                    ("t_r".into(), number("nominal walk time reached, s⁻¹(σ) (s)")),
+                    ("rate".into(), number("ṫ_r = σ̇ / ṡ, 1 at the nominal pace")),
+                    ("pulls_on_ground".into(), boolean("the time-rescaled motion needs the ground to pull")),
                 ],
             ),
         ),

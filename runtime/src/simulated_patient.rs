@@ -9,10 +9,17 @@
 //!   reaches the step's nominal duration. A profile whose change is not over when that happens
 //!   cannot reach `L_max` at nominal velocity: it is refused (thesis Fig. 4.7 footnote).
 //! - **`[torque]`** (beyond the thesis): joint torques on the swing leg applied **in the plant**,
-//!   never seen by the controller: `τᵤ = magnitude · w(t) · q̇ˢʷ / max(‖q̇ˢʷ‖, v_min)`, along the
-//!   leg's own motion (negative: the patient holds the leg back; positive: pushes it on), `w` a
-//!   window rising and falling with raised-cosine ramps of `ramp` seconds, from `onset` after
-//!   lift-off for `duration` seconds. The schedule then comes from (3.14) on the measured state.
+//!   never seen by the controller. The patient walks: at the point of the path the leg is at
+//!   (nominal time `t_r = s⁻¹(σ)`), the nominal swing torques beyond the exoskeleton's gravity
+//!   compensation, and a drive `drive_damping · (𝒯̇(t_r) − q̇)` towards the nominal velocity
+//!   there; plus the profile `magnitude · w(t) · q̇ˢʷ / max(‖q̇ˢʷ‖, v_min)` along the leg's own
+//!   motion (negative: the patient holds the leg back; positive: pushes it on), `w` a window
+//!   rising and falling with raised-cosine ramps of `ramp` seconds, from `onset` after lift-off
+//!   for `duration` seconds. The schedule then comes from (3.14) on the measured state.
+//!
+//! With a velocity profile (or the nominal patient) the simulated patient supplies, in the
+//! plant, the efforts that move the leg on its schedule: the inverse dynamics of the scheduled
+//! motion beyond the exoskeleton's gravity compensation.
 //!
 //! Both kinds apply to every single-support step, or to the steps listed in `steps` (0 for the
 //! first single support of the walk).
@@ -68,6 +75,10 @@ pub struct TorqueProfile {
     /// push along at rest).
     #[serde(default = "default_v_min")]
     pub v_min: f64,
+    /// The patient's drive towards the nominal velocity of the point of the path the leg is at
+    /// [N m s/rad] (the patient walks at the nominal pace unless held back).
+    #[serde(default = "default_drive_damping")]
+    pub drive_damping: f64,
     #[serde(default)]
     pub steps: Option<Vec<usize>>,
 }
@@ -77,6 +88,9 @@ fn default_ramp() -> f64 {
 }
 fn default_v_min() -> f64 {
     0.2
+}
+fn default_drive_damping() -> f64 {
+    20.0
 }
 
 #[derive(serde::Deserialize)]
@@ -125,7 +139,9 @@ impl SimulatedPatient {
                     ("velocity.delta_tau", v.delta_tau),
                     ("velocity.smoothing", v.smoothing),
                 ])?;
-                for (k, x) in [("eta_bar", v.eta_bar), ("t_eta", v.t_eta), ("delta_tau", v.delta_tau), ("smoothing", v.smoothing)] {
+                for (k, x) in
+                    [("eta_bar", v.eta_bar), ("t_eta", v.t_eta), ("delta_tau", v.delta_tau), ("smoothing", v.smoothing)]
+                {
                     if x < 0.0 {
                         return Err(format!("velocity.{k} = {x} must not be negative"));
                     }
@@ -143,7 +159,10 @@ impl SimulatedPatient {
                     ("torque.ramp", t.ramp),
                     ("torque.v_min", t.v_min),
                 ])?;
-                for (k, x) in [("onset", t.onset), ("duration", t.duration), ("ramp", t.ramp)] {
+                check(&[("torque.drive_damping", t.drive_damping)])?;
+                for (k, x) in
+                    [("onset", t.onset), ("duration", t.duration), ("ramp", t.ramp), ("drive_damping", t.drive_damping)]
+                {
                     if x < 0.0 {
                         return Err(format!("torque.{k} = {x} must not be negative"));
                     }
@@ -152,7 +171,10 @@ impl SimulatedPatient {
                     return Err(format!("torque.v_min = {} must be positive", t.v_min));
                 }
                 if 2.0 * t.ramp > t.duration {
-                    return Err(format!("torque.ramp = {} is more than half of torque.duration = {}", t.ramp, t.duration));
+                    return Err(format!(
+                        "torque.ramp = {} is more than half of torque.duration = {}",
+                        t.ramp, t.duration
+                    ));
                 }
                 Ok(())
             }
@@ -198,14 +220,11 @@ impl VelocityProfile {
         }
         let r2 = std::f64::consts::SQRT_2 * s;
         // ∫ erf(x / (√2 s)) dx = x erf(x/(√2 s)) + s √(2/π) exp(−x²/(2s²)).
-        let prim = |x: f64| x * erf(x / r2) + s * (2.0 / std::f64::consts::PI).sqrt() * (-(x * x) / (2.0 * s * s)).exp();
+        let prim =
+            |x: f64| x * erf(x / r2) + s * (2.0 / std::f64::consts::PI).sqrt() * (-(x * x) / (2.0 * s * s)).exp();
         let g = |t: f64| prim(t - a) - prim(t - b);
         let gauss = |x: f64| (-(x * x) / (2.0 * s * s)).exp() * (2.0 / std::f64::consts::PI).sqrt() / s;
-        [
-            t + k * (g(t) - g(0.0)),
-            1.0 + k * (erf((t - a) / r2) - erf((t - b) / r2)),
-            k * (gauss(t - a) - gauss(t - b)),
-        ]
+        [t + k * (g(t) - g(0.0)), 1.0 + k * (erf((t - a) / r2) - erf((t - b) / r2)), k * (gauss(t - a) - gauss(t - b))]
     }
 
     /// The time after lift-off at which ηᵘ reaches `nominal` (the step's nominal duration), or
@@ -242,7 +261,9 @@ impl TorqueProfile {
         if t < t0 || t > t1 {
             return 0.0;
         }
-        let ramp = |x: f64| if self.ramp > 0.0 { 0.5 - 0.5 * (std::f64::consts::PI * (x / self.ramp).min(1.0)).cos() } else { 1.0 };
+        let ramp = |x: f64| {
+            if self.ramp > 0.0 { 0.5 - 0.5 * (std::f64::consts::PI * (x / self.ramp).min(1.0)).cos() } else { 1.0 }
+        };
         ramp(t - t0).min(ramp(t1 - t))
     }
 
@@ -268,7 +289,8 @@ pub fn erf(x: f64) -> f64 {
             + t * (0.374_091_96
                 + t * (0.096_784_18
                     + t * (-0.186_288_06
-                        + t * (0.278_868_07 + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
     let erfc = t * p.exp();
     if x >= 0.0 { 1.0 - erfc } else { erfc - 1.0 }
 }

@@ -53,7 +53,13 @@ impl TimeRescaling {
             .iter()
             .map(|f| model.frame_id(f).ok_or_else(|| format!("no frame `{f}` in model {}", model.name)))
             .collect::<Result<_, _>>()?;
-        Ok(TimeRescaling { model: model.clone(), data: Data::new(model), feet, v_nom: vec![0.0; model.nv()], tau: vec![0.0; model.nv()] })
+        Ok(TimeRescaling {
+            model: model.clone(),
+            data: Data::new(model),
+            feet,
+            v_nom: vec![0.0; model.nv()],
+            tau: vec![0.0; model.nv()],
+        })
     }
 
     /// The reference at nominal walk time `t_r` travelled at rate `rate` (ṫ_r) with
@@ -67,7 +73,22 @@ impl TimeRescaling {
         rate_dot: f64,
         out: &mut Reference,
     ) -> RescaledReference {
-        pb.sample_into(t_r, out);
+        let k = pb.segment_at(t_r);
+        self.segment_reference_into(pb, k, t_r - pb.segments()[k].start, rate, rate_dot, out)
+    }
+
+    /// As [`TimeRescaling::reference_into`], `local` seconds into segment `k` (both ends of a
+    /// segment included: the end of a step is still that step).
+    pub fn segment_reference_into(
+        &mut self,
+        pb: &Playback,
+        k: usize,
+        local: f64,
+        rate: f64,
+        rate_dot: f64,
+        out: &mut Reference,
+    ) -> RescaledReference {
+        pb.sample_segment_into(k, local, out);
         if out.contacts.len() != 1 {
             return RescaledReference { normal_force: f64::NAN, pulls_on_ground: false };
         }

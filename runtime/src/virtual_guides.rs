@@ -19,6 +19,10 @@
 /// Newton iterations of `s⁻¹` at most (each halves the bracket when it is not taken).
 pub const INVERSE_ITERATIONS: usize = 40;
 
+/// The swing trajectory to build a path from: `sample(t, q, v, a)` writes 𝒯^sw, 𝒯̇^sw, 𝒯̈^sw at
+/// `t` from the start of the path.
+pub type SwingSample<'a> = dyn FnMut(f64, &mut [f64], &mut [f64], &mut [f64]) + 'a;
+
 /// Errors building a path.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VirtualGuidesError {
@@ -51,8 +55,16 @@ impl LiftOffBlend {
         let u = (t / d).clamp(0.0, 1.0);
         let (u2, u3, u4, u5) = (u * u, u * u * u, u * u * u * u, u * u * u * u * u);
         // Quintic Hermite basis: value, slope and curvature at 0, all zero at 1.
-        let h0 = [1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5, -30.0 * u2 + 60.0 * u3 - 30.0 * u4, -60.0 * u + 180.0 * u2 - 120.0 * u3];
-        let h1 = [u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5, 1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4, -36.0 * u + 96.0 * u2 - 60.0 * u3];
+        let h0 = [
+            1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5,
+            -30.0 * u2 + 60.0 * u3 - 30.0 * u4,
+            -60.0 * u + 180.0 * u2 - 120.0 * u3,
+        ];
+        let h1 = [
+            u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5,
+            1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4,
+            -36.0 * u + 96.0 * u2 - 60.0 * u3,
+        ];
         let h2 = [
             0.5 * (u2 - 3.0 * u3 + 3.0 * u4 - u5),
             0.5 * (2.0 * u - 9.0 * u2 + 12.0 * u3 - 5.0 * u4),
@@ -142,7 +154,7 @@ impl SwingPath {
     pub fn build(
         &mut self,
         duration: f64,
-        sample: &mut dyn FnMut(f64, &mut [f64], &mut [f64], &mut [f64]),
+        sample: &mut SwingSample<'_>,
         blend: Option<&LiftOffBlend>,
     ) -> Result<(), VirtualGuidesError> {
         self.built = false;
@@ -202,7 +214,7 @@ impl SwingPath {
         let total = self.s[n];
         for k in 0..n {
             let ds = self.s[k + 1] - self.s[k];
-            if !(ds > 1e-9 * total.max(1e-12)) {
+            if ds.is_nan() || ds <= 1e-9 * total.max(1e-12) {
                 return Err(VirtualGuidesError::Standstill(self.t[k], self.t[k + 1], ds));
             }
         }
@@ -283,13 +295,21 @@ impl SwingPath {
 
     /// `s(t)` and `ṡ(t)`, `t` from the start of the path (clamped into [0, duration]).
     pub fn arc_length(&self, t: f64) -> (f64, f64) {
+        let [s, sd, _] = self.arc_length_derivatives(t);
+        (s, sd)
+    }
+
+    /// `s(t)`, `ṡ(t)` and `s̈(t)` of the Hermite fit.
+    pub fn arc_length_derivatives(&self, t: f64) -> [f64; 3] {
         let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, self.duration) };
         let n = self.intervals;
         let h = self.duration / n as f64;
         let k = ((t / h) as usize).min(n - 1);
         let u = (t - self.t[k]) / h;
-        let (p, d) = hermite(self.s[k], self.s[k + 1], self.sd[k] * h, self.sd[k + 1] * h, u);
-        (p, d / h)
+        let (p0, p1, m0, m1) = (self.s[k], self.s[k + 1], self.sd[k] * h, self.sd[k + 1] * h);
+        let (p, d) = hermite(p0, p1, m0, m1, u);
+        let dd = (12.0 * u - 6.0) * p0 + (6.0 * u - 4.0) * m0 + (-12.0 * u + 6.0) * p1 + (6.0 * u - 2.0) * m1;
+        [p, d / h, dd / (h * h)]
     }
 
     /// `s⁻¹(σ)`: the time from the start of the path at which the arc length is σ (clamped into
@@ -361,7 +381,10 @@ impl SwingPath {
 fn hermite(p0: f64, p1: f64, m0: f64, m1: f64, u: f64) -> (f64, f64) {
     let (u2, u3) = (u * u, u * u * u);
     let v = (2.0 * u3 - 3.0 * u2 + 1.0) * p0 + (u3 - 2.0 * u2 + u) * m0 + (-2.0 * u3 + 3.0 * u2) * p1 + (u3 - u2) * m1;
-    let d = (6.0 * u2 - 6.0 * u) * p0 + (3.0 * u2 - 4.0 * u + 1.0) * m0 + (-6.0 * u2 + 6.0 * u) * p1 + (3.0 * u2 - 2.0 * u) * m1;
+    let d = (6.0 * u2 - 6.0 * u) * p0
+        + (3.0 * u2 - 4.0 * u + 1.0) * m0
+        + (-6.0 * u2 + 6.0 * u) * p1
+        + (3.0 * u2 - 2.0 * u) * m1;
     (v, d)
 }
 
@@ -378,7 +401,16 @@ pub fn schedule_velocity(p: &[f64], tangent: &[f64], q: &[f64], v: &[f64], kp: &
 
 /// The path PD of (3.8): `τ = K_p (P(σ) − q) + K_d (T(σ) σ̇ − q̇)` into `out`.
 #[allow(clippy::too_many_arguments)]
-pub fn path_pd(p: &[f64], tangent: &[f64], sigma_dot: f64, q: &[f64], v: &[f64], kp: &[f64], kd: &[f64], out: &mut [f64]) {
+pub fn path_pd(
+    p: &[f64],
+    tangent: &[f64],
+    sigma_dot: f64,
+    q: &[f64],
+    v: &[f64],
+    kp: &[f64],
+    kd: &[f64],
+    out: &mut [f64],
+) {
     for j in 0..p.len() {
         out[j] = kp[j] * (p[j] - q[j]) + kd[j] * (tangent[j] * sigma_dot - v[j]);
     }

@@ -202,3 +202,50 @@ fn the_documented_latency_and_noise_file_loads() {
     let err = exo_run::plant::PlantPerturbations::load(None, &["sensing.delay_ticks=-1".into()]).unwrap_err();
     assert!(err.to_string().contains("delay_ticks"), "{err}");
 }
+
+#[test]
+fn play_tr_with_a_patient_file_reports_each_step() {
+    let root = root();
+    let out = exo_run(&[
+        "play",
+        root.join("generated/flatfoot.bin").to_str().unwrap(),
+        "--controller",
+        "tr",
+        "--patient",
+        root.join("problems/patients/slow_down.toml").to_str().unwrap(),
+        "--duration",
+        "4",
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["controller"], "tr");
+    assert!(j["patient"].as_str().unwrap().contains("eta_bar 0.6"));
+    let steps = j["per_step"].as_array().unwrap();
+    assert!(!steps.is_empty());
+    for key in ["duration_s", "sigma_end", "length", "rate_min", "rate_mean", "rate_max", "cop_excursion_m", "fell"] {
+        assert!(steps[0].get(key).is_some(), "per_step lacks {key}");
+    }
+    // A patient file without the rehabilitation controller, and a bad patient file.
+    let out = exo_run(&[
+        "play",
+        root.join("generated/flatfoot.bin").to_str().unwrap(),
+        "--patient",
+        root.join("problems/patients/slow_down.toml").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--controller tr"));
+    let bad = std::env::temp_dir().join("exo-bad-patient.toml");
+    std::fs::write(&bad, "[velocity]\neta_bar = 0.5\n").unwrap();
+    let out = exo_run(&[
+        "play",
+        root.join("generated/flatfoot.bin").to_str().unwrap(),
+        "--controller",
+        "tr",
+        "--patient",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("exo-bad-patient.toml") && err.contains("t_eta"), "{err}");
+}

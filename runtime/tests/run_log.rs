@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use exo_run::run_log::{
     BalanceRecord, EstimatorRecord, FootContactRecord, MESSAGE_ENCODING, RunLog, RunLogConfig, RunLogError,
-    RunLogSummary, SCHEMA_ENCODING, SotStatusRecord, TOPICS, TickRecord, plots,
+    RunLogSummary, SCHEMA_ENCODING, SotStatusRecord, TOPICS, TickRecord, VirtualGuidesRecord, plots,
 };
 use serde_json::{Value, json};
 
@@ -49,6 +49,7 @@ struct Tick {
     sot_status: SotStatusRecord,
     estimator: EstimatorRecord,
     duration_us: f64,
+    vg: VirtualGuidesRecord,
 }
 
 fn tick_data(k: u64) -> Tick {
@@ -92,6 +93,17 @@ fn tick_data(k: u64) -> Tick {
             omega: (9.81f64 / 0.9).sqrt(),
         },
         duration_us: 150.0 + 20.0 * s,
+        vg: VirtualGuidesRecord {
+            split: k.is_multiple_of(2),
+            step: (k / 10) as u32,
+            sigma: 0.5 * t,
+            sigma_dot: 0.5 + 0.1 * s,
+            sigma_dot_patient: 0.5 + 0.2 * c,
+            length: 1.27,
+            t_r: 0.9 * t,
+            rate: 0.9 + 0.01 * s,
+            pulls_on_ground: k == 57,
+        },
     }
 }
 
@@ -108,6 +120,7 @@ fn record(d: &Tick) -> TickRecord<'_> {
         sot_status: d.sot_status,
         estimator: d.estimator,
         tick_duration_us: d.duration_us,
+        virtual_guides: d.vg,
     }
 }
 
@@ -175,6 +188,11 @@ fn expected(topic: &str, k: u64) -> Value {
             "omega": e.omega,
         }),
         "/timing/tick" => json!({"tick": k, "duration_us": d.duration_us}),
+        "/virtual_guides" => json!({
+            "split": d.vg.split, "step": d.vg.step, "sigma": d.vg.sigma, "sigma_dot": d.vg.sigma_dot,
+            "sigma_dot_patient": d.vg.sigma_dot_patient, "length": d.vg.length, "t_r": d.vg.t_r,
+            "rate": d.vg.rate, "pulls_on_ground": d.vg.pulls_on_ground,
+        }),
         other => panic!("unexpected topic {other}"),
     }
 }

@@ -85,8 +85,11 @@ fn patient_files_parse_and_bad_ones_are_errors_naming_the_field() {
     .unwrap();
     assert!(matches!(p, SimulatedPatient::Velocity(ref v) if v.eta_bar == 0.6));
     assert!(p.applies_to(0) && p.applies_to(7));
-    let p = SimulatedPatient::from_toml_str("[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsteps = [1, 3]\n", "x")
-        .unwrap();
+    let p = SimulatedPatient::from_toml_str(
+        "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsteps = [1, 3]\n",
+        "x",
+    )
+    .unwrap();
     assert!(!p.applies_to(0) && p.applies_to(1) && p.applies_to(3));
     assert_eq!(SimulatedPatient::from_toml_str("", "x").unwrap(), SimulatedPatient::Nominal);
     let t = SimulatedPatient::from_toml_str("[torque]\nmagnitude = -15\nonset = 0.1\nduration = 0.5\n", "hold.toml")
@@ -112,11 +115,10 @@ fn patient_files_parse_and_bad_ones_are_errors_naming_the_field() {
 
 #[test]
 fn torque_window_and_direction() {
-    let SimulatedPatient::Torque(t) = SimulatedPatient::from_toml_str(
-        "[torque]\nmagnitude = -10\nonset = 0.1\nduration = 0.4\nramp = 0.1\n",
-        "x",
-    )
-    .unwrap() else {
+    let SimulatedPatient::Torque(t) =
+        SimulatedPatient::from_toml_str("[torque]\nmagnitude = -10\nonset = 0.1\nduration = 0.4\nramp = 0.1\n", "x")
+            .unwrap()
+    else {
         panic!()
     };
     assert_eq!(t.window(0.05), 0.0);

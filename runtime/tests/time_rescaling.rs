@@ -81,7 +81,8 @@ fn rescaled_cop_is_the_centroidal_one_of_the_rescaled_motion() {
             let (l_p, p_p, _) = momentum(h);
             let (_, _, c) = momentum(0.0);
             let ldot: Vec<f64> = (0..3).map(|k| (l_p[k] - l_m[k]) / (2.0 * h)).collect();
-            let f: Vec<f64> = (0..3).map(|k| (p_p[k] - p_m[k]) / (2.0 * h) + if k == 2 { model.mass * g } else { 0.0 }).collect();
+            let f: Vec<f64> =
+                (0..3).map(|k| (p_p[k] - p_m[k]) / (2.0 * h) + if k == 2 { model.mass * g } else { 0.0 }).collect();
             // Moments about the CoP on the ground (z = 0) have no horizontal part.
             let p_x = c[0] - (ldot[1] + c[2] * f[0]) / f[2];
             let p_y = c[1] + (ldot[0] - c[2] * f[1]) / f[2];
@@ -91,9 +92,13 @@ fn rescaled_cop_is_the_centroidal_one_of_the_rescaled_motion() {
             assert!(e < 1e-4, "t {t_mid} ṫ {rate} ẗ {rate_dot}: TR CoP {:?}, centroidal [{p_x}, {p_y}]", r.cop);
             // The CoM acceleration of the chain rule is Newton's (the artifact's c̈* comes from its
             // wrenches: within the collocation residual of the interpolated motion's).
-            for k in 0..3 {
-                let newton = f[k] / model.mass - if k == 2 { g } else { 0.0 };
-                assert!((r.com_acc[k] - newton).abs() < 2e-2 * (1.0 + newton.abs()), "c̈[{k}] {} vs {newton}", r.com_acc[k]);
+            for (k, fk) in f.iter().enumerate() {
+                let newton = fk / model.mass - if k == 2 { g } else { 0.0 };
+                assert!(
+                    (r.com_acc[k] - newton).abs() < 2e-2 * (1.0 + newton.abs()),
+                    "c̈[{k}] {} vs {newton}",
+                    r.com_acc[k]
+                );
             }
             checked += 1;
         }

@@ -130,6 +130,9 @@ pub struct Plant {
     q: Vec<f64>,
     v: Vec<f64>,
     total_mass: f64,
+    /// Joint torques of the simulated patient (actuated order), applied without delay and not
+    /// seen by any sensor.
+    patient_torques: Vec<f64>,
 }
 
 // SAFETY: mjModel and mjData are plain heap memory owned by this value alone; MuJoCo keeps no
@@ -210,6 +213,7 @@ impl Plant {
             floor: -1,
             imu_adr: [0; 3],
             push_bodies: vec![],
+            patient_torques: vec![],
             delay: VecDeque::new(),
             sensing_delay: VecDeque::new(),
             rng: NoiseRng::new(0),
@@ -433,12 +437,33 @@ impl Plant {
         self.yaw = if self.map.floating { q[5] } else { 0.0 };
         self.rng = NoiseRng::new(self.perturbations.noise.seed);
         self.delay = (0..self.perturbations.actuation.delay_ticks).map(|_| vec![0.0; self.n_act]).collect();
+        self.patient_torques = vec![0.0; self.n_act];
         self.update_truth();
         let nb = self.map.n_base();
         let tick = self.settings.tick();
         self.prev_encoder = (0..self.n_act).map(|k| q[nb + k] - v[nb + k] * tick).collect();
         self.update_sensors();
         self.sensing_delay = (0..self.perturbations.sensing.delay_ticks).map(|_| self.readings.clone()).collect();
+        Ok(())
+    }
+
+    /// The simulated patient's joint torques (N·m, actuated joints in model order), applied from
+    /// the next [`Plant::step`] on, until set again: at once (no actuation delay), not clamped by
+    /// the drives' effort limits, not seen by the sensors (thesis §3.3.1: the patient's efforts
+    /// on the exoskeleton's links). Reset sets them to zero.
+    pub fn set_patient_torques(&mut self, tau: &[f64]) -> Result<(), PlantError> {
+        if tau.len() != self.n_act {
+            return Err(PlantError::Input(format!(
+                "patient torques: expected {} entries, got {}",
+                self.n_act,
+                tau.len()
+            )));
+        }
+        if let Some(k) = tau.iter().position(|x| !x.is_finite()) {
+            return Err(PlantError::Input(format!("patient torques: entry {k} is not finite")));
+        }
+        self.patient_torques.clear();
+        self.patient_torques.extend_from_slice(tau);
         Ok(())
     }
 
@@ -461,6 +486,11 @@ impl Plant {
                 let dd = &mut *d;
                 std::ptr::copy_nonoverlapping(applied.as_ptr(), dd.ctrl, self.n_act);
                 let nbody = (*m).nbody as usize;
+                let qfrc = std::slice::from_raw_parts_mut(dd.qfrc_applied, self.map.mj_nv);
+                qfrc.fill(0.0);
+                for (k, &t) in self.patient_torques.iter().enumerate() {
+                    qfrc[self.map.dof_adr[k]] += t;
+                }
                 let xfrc = std::slice::from_raw_parts_mut(dd.xfrc_applied, 6 * nbody);
                 xfrc.fill(0.0);
                 for (p, &b) in self.perturbations.push.iter().zip(&self.push_bodies) {

@@ -1,0 +1,704 @@
+//! The split-leg rehabilitation controller (thesis chapter 3, Fig. 3.11): in single support the
+//! patient sets the pace of the swing leg through Virtual Guides while the support leg keeps
+//! the balance; in double support it is the passive controller (SoT₁).
+//!
+//! The tick reads top-down like Fig. 3.11:
+//!
+//! 1. **patient** → the schedule of the swing leg: the simulated patient's `σᵘ = s ∘ ηᵘ` (3.42)
+//!    with a velocity profile (or the nominal `σ = s(t)` (3.39)); with a torque patient (in the
+//!    plant) `σ̇` of (3.14) on the measured swing leg, clamped to
+//!    `[0, max_rate · ṡ]` and σ kept in [0, L_max];
+//! 2. **synchronisation** → the support leg's references at the nominal time reached,
+//!    `t_r = s⁻¹(σ)`: Time Rescaling (3.33)–(3.34), [`Synchronisation::TimeRescaling`] — the
+//!    only strategy that differs between `tr` and `op`;
+//! 3. **Virtual Guides** → the swing set-point `P(σ)`, `T(σ) σ̇` (3.4), (3.7), the swing torque
+//!    (3.12): the path PD (3.8) plus gravity compensation (3.9)–(3.11) of the robot-only model;
+//! 4. **SoT₂** (§3.2.1) → the support leg's targets and the PD (3.32)
+//!    ([`PassiveController::tick_with_swing`]).
+//!
+//! The walk clock is the nominal time of the playback: it runs at the real rate in double
+//! support and at `ṫ_r` in single support, so a slowed step lasts longer in real time and the
+//! next domain starts when the schedule reaches L_max (the end of the step in nominal time).
+//!
+//! The path of each step is built at lift-off from the playback's swing-joint trajectory,
+//! blended from the last swing targets (§3.2.3), into storage allocated at start-up.
+//!
+//! Gravity compensation (3.9): with the support foot held and no velocity, the torques that keep
+//! every joint still are, on the swing leg, the gravity torques of the bodies beyond each swing
+//! joint: the swing rows of `G_R(q)`. That closed form is used every tick;
+//! [`gravity_compensation_projected`] evaluates (3.9)–(3.11) literally, and the tests check that
+//! they agree.
+
+use exo_model::{Data, FrameId, Model, ReferenceFrame, crba, forward_kinematics, frame_jacobian, gravity};
+
+use crate::passive_controller::{Measured, PassiveController, PassiveError, PassiveOutput, SwingCommand};
+use crate::playback::{Playback, Reference};
+use crate::simulated_patient::SimulatedPatient;
+use crate::time_rescaling::TimeRescaling;
+use crate::virtual_guides::{LiftOffBlend, SwingPath, path_pd, schedule_velocity};
+
+/// How the two legs are synchronised (thesis §3.2.2, §4.1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Synchronisation {
+    /// Time Rescaling (3.33)–(3.34).
+    TimeRescaling,
+}
+
+/// Settings of the split-leg controller (the support leg's are the passive controller's).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RehabilitationSettings {
+    /// The synchronisation strategy.
+    pub synchronisation: Synchronisation,
+    /// Time intervals of each step's path grid.
+    pub path_intervals: usize,
+    /// Upper bound of σ̇ from (3.14), as a multiple of the nominal ṡ.
+    pub max_rate: f64,
+}
+
+impl Default for RehabilitationSettings {
+    fn default() -> Self {
+        RehabilitationSettings { synchronisation: Synchronisation::TimeRescaling, path_intervals: 100, max_rate: 3.0 }
+    }
+}
+
+/// The schedule at a tick, for logs and summaries.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ScheduleState {
+    /// In single support (the legs split).
+    pub split: bool,
+    /// Single-support step index (0 = the first), valid when `split`.
+    pub step: usize,
+    /// σ, σ̇, and the patient's σ̇ᵘ (equal to σ̇ with a velocity patient).
+    pub sigma: f64,
+    pub sigma_dot: f64,
+    pub sigma_dot_patient: f64,
+    /// L_max of the step's path.
+    pub length: f64,
+    /// The nominal ṡ at the nominal time reached.
+    pub nominal_rate: f64,
+    /// Nominal walk time reached `t_r`, its rate and acceleration.
+    pub t_r: f64,
+    pub rate: f64,
+    pub rate_dot: f64,
+    /// The inverse dynamics of the rescaled motion need the ground to pull.
+    pub pulls_on_ground: bool,
+}
+
+/// Per-step figures of a run.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StepRecord {
+    pub step: usize,
+    /// Real time of lift-off and duration of the single support [s].
+    pub start_s: f64,
+    pub duration_s: f64,
+    /// Nominal duration of the step [s].
+    pub nominal_duration_s: f64,
+    /// σ when the single support ended (L_max if the schedule completed it).
+    pub sigma_end: f64,
+    pub length: f64,
+    /// min / mean / max of σ̇ / ṡ over the step.
+    pub rate_min: f64,
+    pub rate_mean: f64,
+    pub rate_max: f64,
+    /// Ticks where the rescaled motion needed the ground to pull.
+    pub pulls_on_ground_ticks: usize,
+    /// Largest distance of the reference CoP p^TR outside the support foot's sole [m].
+    pub reference_cop_excursion_m: f64,
+    /// Largest distance of the measured CoP (ground truth) outside the support polygon [m]
+    /// (filled by `play`).
+    pub cop_excursion_m: f64,
+    pub fell: bool,
+    /// The schedule completed the step (σ reached L_max) before the run ended.
+    pub completed: bool,
+    /// Largest jump of the joint targets at the switches SoT₁ → SoT₂ (lift-off) and SoT₂ → SoT₁
+    /// (or the next SoT₂, at touch-down): `max |q_t(k) − q_t(k−1) − q̇_t(k−1) dt|` [rad], and the
+    /// same on the target velocities `|q̇_t(k) − q̇_t(k−1)|` [rad/s], over the actuated joints.
+    pub lift_off_jump: [f64; 2],
+    pub touch_down_jump: [f64; 2],
+}
+
+/// Errors of the split-leg controller.
+#[derive(Debug, thiserror::Error)]
+pub enum RehabilitationError {
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Controller(#[from] PassiveError),
+    #[error("step {step}: {message}")]
+    Step { step: usize, message: String },
+}
+
+struct Split {
+    step: usize,
+    segment: usize,
+    foot: usize,
+    /// Real time of lift-off.
+    t_lift: f64,
+    /// Nominal duration of the step.
+    duration: f64,
+    sigma: f64,
+    /// The step's profile applies (velocity patient).
+    profiled: bool,
+    rates: (f64, f64, f64, usize),
+}
+
+/// The split-leg rehabilitation controller.
+pub struct RehabilitationController {
+    passive: PassiveController,
+    synchronisation: Synchronisation,
+    settings: RehabilitationSettings,
+    patient: SimulatedPatient,
+    tr: TimeRescaling,
+    path: SwingPath,
+    /// Gravity compensation model (robot-only when given) and its workspace.
+    gc_model: Model,
+    gc_data: Data<f64>,
+    /// Velocity indices of the actuated joints moving each foot.
+    leg_joints: Vec<Vec<usize>>,
+    /// Sole half-lengths and half-widths, for the reference CoP's excursion.
+    soles: Vec<[f64; 2]>,
+    feet_frames: Vec<FrameId>,
+    model: Model,
+    fk_data: Data<f64>,
+    /// Walk clock (nominal time) and the split state.
+    clock: f64,
+    split: Option<Split>,
+    steps_started: usize,
+    reference: Reference,
+    scratch: Reference,
+    state: ScheduleState,
+    records: Vec<StepRecord>,
+    // Swing buffers (leg length at most).
+    sw_q: Vec<f64>,
+    sw_v: Vec<f64>,
+    sw_a: Vec<f64>,
+    sw_p: Vec<f64>,
+    sw_t: Vec<f64>,
+    sw_c: Vec<f64>,
+    sw_tau: Vec<f64>,
+    sw_mq: Vec<f64>,
+    sw_mv: Vec<f64>,
+    kp: Vec<f64>,
+    kd: Vec<f64>,
+    blend: LiftOffBlend,
+    /// Position in the actuated order of each velocity index (`usize::MAX` for the base).
+    actuated_pos: Vec<usize>,
+    /// The simulated patient's joint torques (actuated order), for the plant.
+    patient_tau: Vec<f64>,
+    /// Real time at which the next single support starts, when the last one ended between
+    /// ticks.
+    next_lift: Option<f64>,
+    /// The joint targets of the previous tick, and whether this tick follows a switch.
+    prev_q_t: Vec<f64>,
+    prev_v_t: Vec<f64>,
+    touched_down: bool,
+    pending_touch_down: bool,
+}
+
+impl RehabilitationController {
+    /// The controller for `model` playing `pb`: `passive` is the support-leg controller (its
+    /// gains give the swing PD (3.8) too), `robot` the robot-only model of (3.9) (the full model
+    /// when `None`), `soles` the half-length and half-width of each contact's sole.
+    pub fn new(
+        model: &Model,
+        robot: Option<&Model>,
+        pb: &Playback,
+        passive: PassiveController,
+        patient: SimulatedPatient,
+        soles: Vec<[f64; 2]>,
+        settings: RehabilitationSettings,
+    ) -> Result<RehabilitationController, RehabilitationError> {
+        let setup = RehabilitationError::Setup;
+        let art = pb.artifact();
+        let gc_model = match robot {
+            Some(r) => {
+                let names = |m: &Model| m.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>();
+                if r.nv() != model.nv() || names(r) != names(model) {
+                    return Err(setup(format!(
+                        "the robot-only model `{}` does not have the joints of `{}` (thesis (3.9) needs the same kinematics)",
+                        r.name, model.name
+                    )));
+                }
+                r.clone()
+            }
+            None => model.clone(),
+        };
+        let mut feet_frames = Vec::new();
+        let mut leg_joints = Vec::new();
+        for f in &art.contact_frames {
+            let id = model.frame_id(f).ok_or_else(|| setup(format!("no frame `{f}` in model {}", model.name)))?;
+            let body = model.frames[id].parent.ok_or_else(|| setup(format!("frame `{f}` is not on a body")))?;
+            let joints: Vec<usize> =
+                model.supports[body].iter().map(|&j| &model.joints[j]).filter(|j| !j.is_base).map(|j| j.idx).collect();
+            if joints.is_empty() {
+                return Err(setup(format!("no actuated joint moves the foot `{f}`")));
+            }
+            feet_frames.push(id);
+            leg_joints.push(joints);
+        }
+        if soles.len() != feet_frames.len() {
+            return Err(setup(format!("{} soles for {} feet", soles.len(), feet_frames.len())));
+        }
+        let leg = leg_joints[0].len();
+        if leg_joints.iter().any(|l| l.len() != leg) {
+            return Err(setup(format!(
+                "the feet are moved by different numbers of joints ({:?}): the swing path needs legs of one size",
+                leg_joints.iter().map(Vec::len).collect::<Vec<_>>()
+            )));
+        }
+        // A velocity profile must fit every step it applies to (thesis Fig. 4.7 footnote).
+        if let SimulatedPatient::Velocity(v) = &patient {
+            let mut step = 0;
+            for seg in pb.segments() {
+                if art.domains[seg.domain].contacts.len() == 1 {
+                    if patient.applies_to(step) {
+                        v.step_end(seg.duration).map_err(|e| setup(format!("patient: step {step}: {e}")))?;
+                    }
+                    step += 1;
+                }
+            }
+        }
+        let actuated_pos: Vec<usize> = {
+            let act: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+            let mut pos = vec![usize::MAX; model.nv()];
+            for (k, &j) in act.iter().enumerate() {
+                pos[j] = k;
+            }
+            pos
+        };
+        let tr = TimeRescaling::new(model, &art.contact_frames).map_err(setup)?;
+        let ps = passive.settings().clone();
+        Ok(RehabilitationController {
+            synchronisation: settings.synchronisation,
+            settings: settings.clone(),
+            patient,
+            tr,
+            path: SwingPath::new(leg, settings.path_intervals),
+            gc_data: Data::new(&gc_model),
+            gc_model,
+            leg_joints,
+            soles,
+            feet_frames,
+            model: model.clone(),
+            fk_data: Data::new(model),
+            clock: 0.0,
+            split: None,
+            steps_started: 0,
+            reference: pb.reference(),
+            scratch: pb.reference(),
+            state: ScheduleState::default(),
+            records: Vec::new(),
+            sw_q: vec![0.0; leg],
+            sw_v: vec![0.0; leg],
+            sw_a: vec![0.0; leg],
+            sw_p: vec![0.0; leg],
+            sw_t: vec![0.0; leg],
+            sw_c: vec![0.0; leg],
+            sw_tau: vec![0.0; leg],
+            sw_mq: vec![0.0; leg],
+            sw_mv: vec![0.0; leg],
+            kp: vec![ps.pd_kp; leg],
+            kd: vec![ps.pd_kd; leg],
+            blend: LiftOffBlend { dq: vec![0.0; leg], dv: vec![0.0; leg], da: vec![0.0; leg] },
+            actuated_pos,
+            patient_tau: vec![0.0; model.nv() - model.n_base()],
+            next_lift: None,
+            prev_q_t: vec![0.0; model.nv() - model.n_base()],
+            prev_v_t: vec![0.0; model.nv() - model.n_base()],
+            touched_down: false,
+            pending_touch_down: false,
+            passive,
+        })
+    }
+
+    pub fn synchronisation(&self) -> Synchronisation {
+        self.synchronisation
+    }
+    pub fn passive(&self) -> &PassiveController {
+        &self.passive
+    }
+    /// The reference of the last tick (the rescaled one in single support).
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+    pub fn state(&self) -> &ScheduleState {
+        &self.state
+    }
+    /// The steps begun so far (the last one possibly still running).
+    pub fn steps(&self) -> &[StepRecord] {
+        &self.records
+    }
+    pub fn steps_mut(&mut self) -> &mut [StepRecord] {
+        &mut self.records
+    }
+    /// The swing foot and its joints' velocity indices, when the legs are split.
+    pub fn swing_leg(&self) -> Option<(usize, &[usize])> {
+        self.split.as_ref().map(|s| (s.foot, self.leg_joints[s.foot].as_slice()))
+    }
+    /// The simulated patient's joint torques at this tick (actuated order), to apply in the
+    /// plant ([`crate::plant::Plant::set_patient_torques`]); zero in double support.
+    pub fn patient_torques(&self) -> &[f64] {
+        &self.patient_tau
+    }
+
+    /// The walk clock: the nominal time reached [s].
+    pub fn clock(&self) -> f64 {
+        self.clock
+    }
+
+    /// One tick at real time `t` (the tick's period is the passive controller's).
+    pub fn tick(&mut self, pb: &Playback, t: f64, m: &Measured<'_>) -> Result<&PassiveOutput, RehabilitationError> {
+        let dt = self.passive.settings().dt;
+        let was_split = self.split.as_ref().map(|s| s.step);
+        let had_targets = self.passive.started();
+        {
+            let out = self.passive.output();
+            self.prev_q_t.copy_from_slice(&out.q_target);
+            self.prev_v_t.copy_from_slice(&out.v_target);
+        }
+        self.touched_down = std::mem::take(&mut self.pending_touch_down);
+        self.tick_inner(pb, t, m)?;
+        // The targets' jump at a switch (thesis §3.2.3).
+        let now = self.split.as_ref().map(|s| s.step);
+        let lifted = had_targets && now.is_some() && now != was_split;
+        let touched = std::mem::take(&mut self.touched_down);
+        if had_targets && (lifted || touched) {
+            let out = self.passive.output();
+            let (mut jq, mut jv) = (0.0f64, 0.0f64);
+            for k in 0..out.q_target.len() {
+                jq = jq.max((out.q_target[k] - self.prev_q_t[k] - self.prev_v_t[k] * dt).abs());
+                jv = jv.max((out.v_target[k] - self.prev_v_t[k]).abs());
+            }
+            let n = self.records.len();
+            if touched && n >= 1 {
+                // The step that ended is the last one, or the one before when the next began.
+                let k = if lifted && n >= 2 { n - 2 } else { n - 1 };
+                self.records[k].touch_down_jump = [jq, jv];
+            }
+            if lifted && let Some(r) = self.records.last_mut() {
+                r.lift_off_jump = [jq, jv];
+            }
+        }
+        Ok(self.passive.output())
+    }
+
+    fn tick_inner(&mut self, pb: &Playback, t: f64, m: &Measured<'_>) -> Result<(), RehabilitationError> {
+        let dt = self.passive.settings().dt;
+        // 1. Patient → schedule.
+        let mut guard = 0;
+        loop {
+            guard += 1;
+            if self.split.is_none() {
+                let k = pb.segment_at(self.clock);
+                let seg = pb.segments()[k];
+                let single = pb.artifact().domains[seg.domain].contacts.len() == 1;
+                // A single support starts: lift-off (unless the clock is at its very end).
+                if single && self.clock < seg.start + seg.duration - 1e-9 && guard < 4 {
+                    self.lift_off(pb, k, t)?;
+                    continue;
+                }
+                break;
+            }
+            break;
+        }
+        if let Some(sp) = &mut self.split {
+            let seg = pb.segments()[sp.segment];
+            let elapsed = (t - sp.t_lift).max(0.0);
+            let (t_l, rate, rate_dot, sigma_dot_u) = match (&self.patient, sp.profiled) {
+                (SimulatedPatient::Velocity(v), true) => {
+                    let [eta, eta_dot, eta_ddot] = v.phase(elapsed);
+                    let (_, sd) = self.path.arc_length(eta);
+                    (eta, eta_dot, eta_ddot, sd * eta_dot)
+                }
+                (SimulatedPatient::Torque(_), _) => {
+                    // (3.14) on the measured swing leg.
+                    let joints = &self.leg_joints[sp.foot];
+                    for (i, &j) in joints.iter().enumerate() {
+                        self.sw_mq[i] = m.q[j];
+                        self.sw_mv[i] = m.v[j];
+                    }
+                    let n = joints.len();
+                    self.path.eval(sp.sigma, &mut self.sw_p[..n], &mut self.sw_t[..n], &mut self.sw_c[..n]);
+                    let raw = schedule_velocity(
+                        &self.sw_p[..n],
+                        &self.sw_t[..n],
+                        &self.sw_mq[..n],
+                        &self.sw_mv[..n],
+                        &self.kp[..n],
+                        &self.kd[..n],
+                    );
+                    let t_now = self.path.time_at(sp.sigma);
+                    let (_, sd) = self.path.arc_length(t_now);
+                    let sdot = raw.clamp(0.0, self.settings.max_rate * sd);
+                    sp.sigma = (sp.sigma + sdot * dt).clamp(0.0, self.path.length());
+                    let t_l = self.path.time_at(sp.sigma);
+                    let (_, sd) = self.path.arc_length(t_l);
+                    let rate = if sd > 1e-9 { (sdot / sd).min(self.settings.max_rate) } else { 1.0 };
+                    (t_l, rate, 0.0, raw)
+                }
+                _ => {
+                    let (_, sd) = self.path.arc_length(elapsed);
+                    (elapsed, 1.0, 0.0, sd)
+                }
+            };
+            let t_l = t_l.min(sp.duration);
+            let [sigma, sd, sdd] = self.path.arc_length_derivatives(t_l);
+            sp.sigma = sigma;
+            let sigma_dot = sd * rate;
+            let sigma_ddot = sdd * rate * rate + sd * rate_dot;
+            self.clock = seg.start + t_l;
+            // 2. Synchronisation → the support leg's references.
+            let info = match self.synchronisation {
+                Synchronisation::TimeRescaling => {
+                    self.tr.segment_reference_into(pb, sp.segment, t_l, rate, rate_dot, &mut self.reference)
+                }
+            };
+            // 3. Virtual Guides → the swing set-point and torques (3.8)–(3.12).
+            let joints = &self.leg_joints[sp.foot];
+            let n = joints.len();
+            self.path.eval(sigma, &mut self.sw_p[..n], &mut self.sw_t[..n], &mut self.sw_c[..n]);
+            for (i, &j) in joints.iter().enumerate() {
+                self.sw_mq[i] = m.q[j];
+                self.sw_mv[i] = m.v[j];
+                self.sw_q[i] = self.sw_p[i];
+                self.sw_v[i] = self.sw_t[i] * sigma_dot;
+                self.sw_a[i] = self.sw_c[i] * sigma_dot * sigma_dot + self.sw_t[i] * sigma_ddot;
+            }
+            path_pd(
+                &self.sw_p[..n],
+                &self.sw_t[..n],
+                sigma_dot,
+                &self.sw_mq[..n],
+                &self.sw_mv[..n],
+                &self.kp[..n],
+                &self.kd[..n],
+                &mut self.sw_tau[..n],
+            );
+            let g = gravity(&self.gc_model, &mut self.gc_data, m.q);
+            // The simulated patient's torques (in the plant): the efforts that move the leg along
+            // its schedule, i.e. the swing rows of the inverse dynamics of the scheduled motion
+            // (TR's τ) beyond the exoskeleton's gravity compensation; for a torque patient, those
+            // of the nominal motion on the patient's own clock plus the profile's torque.
+            self.patient_tau.fill(0.0);
+            for (i, &j) in joints.iter().enumerate() {
+                self.sw_tau[i] += g[j];
+                let a = self.actuated_pos[j];
+                self.patient_tau[a] = match &self.patient {
+                    SimulatedPatient::Torque(_) => 0.0,
+                    _ => self.reference.tau[a] - g[j],
+                };
+            }
+            if let SimulatedPatient::Torque(tp) = &self.patient {
+                // The torque patient walks at the nominal pace from wherever the leg is along its
+                // path (the guide's t_r = s⁻¹(σ)): the nominal torques there, a drive towards the
+                // nominal velocity there, and the profile's torque on top.
+                pb.sample_segment_into(sp.segment, t_l, &mut self.scratch);
+                if sp.profiled {
+                    tp.torques(elapsed, &self.sw_mv[..n], &mut self.sw_c[..n]);
+                } else {
+                    self.sw_c[..n].fill(0.0);
+                }
+                for (i, &j) in joints.iter().enumerate() {
+                    let a = self.actuated_pos[j];
+                    self.patient_tau[a] = self.scratch.tau[a] - g[j]
+                        + tp.drive_damping * (self.scratch.v[j] - self.sw_mv[i])
+                        + self.sw_c[i];
+                }
+            }
+            // Records.
+            let rate_now = rate;
+            let r = &mut sp.rates;
+            if r.3 == 0 {
+                *r = (rate_now, rate_now, rate_now, 1);
+            } else {
+                *r = (r.0.min(rate_now), r.1 + rate_now, r.2.max(rate_now), r.3 + 1);
+            }
+            let support = self.reference.contacts[0];
+            let excursion = sole_excursion(
+                &self.model,
+                &mut self.fk_data,
+                &self.reference,
+                self.feet_frames[support],
+                self.soles[support],
+            );
+            if let Some(rec) = self.records.last_mut() {
+                rec.duration_s = elapsed;
+                rec.sigma_end = sigma;
+                rec.rate_min = r.0;
+                rec.rate_mean = r.1 / r.3 as f64;
+                rec.rate_max = r.2;
+                rec.pulls_on_ground_ticks += usize::from(info.pulls_on_ground);
+                rec.reference_cop_excursion_m = rec.reference_cop_excursion_m.max(excursion);
+            }
+            self.state = ScheduleState {
+                split: true,
+                step: sp.step,
+                sigma,
+                sigma_dot,
+                sigma_dot_patient: sigma_dot_u,
+                length: self.path.length(),
+                nominal_rate: sd,
+                t_r: self.clock,
+                rate,
+                rate_dot,
+                pulls_on_ground: info.pulls_on_ground,
+            };
+            let command = SwingCommand {
+                foot: sp.foot,
+                joints,
+                q: &self.sw_q[..n],
+                v: &self.sw_v[..n],
+                a: &self.sw_a[..n],
+                kp: self.passive.settings().feet_kp,
+                kd: self.passive.settings().feet_kd,
+                tau: &self.sw_tau[..n],
+            };
+            // 4. SoT₂ → the support leg.
+            self.passive.tick_with_swing(&self.reference, m, Some(&command))?;
+            // Touch-down in schedule terms: the step's nominal time is reached.
+            if t_l >= sp.duration - 1e-12 {
+                if let Some(rec) = self.records.last_mut() {
+                    rec.completed = true;
+                }
+                // The step ended at `t_lift + end` in real time (the profile's own end when it
+                // is known), somewhere in this tick: the next phase starts there.
+                let end = match (&self.patient, sp.profiled) {
+                    (SimulatedPatient::Velocity(v), true) => v.step_end(sp.duration).unwrap_or(elapsed),
+                    (SimulatedPatient::Torque(_), _) => elapsed,
+                    _ => sp.duration,
+                };
+                self.next_lift = Some(sp.t_lift + end);
+                if let Some(rec) = self.records.last_mut() {
+                    rec.duration_s = end;
+                }
+                self.clock = seg.start + seg.duration + (t + dt - sp.t_lift - end).clamp(0.0, dt);
+                self.split = None;
+                self.pending_touch_down = true;
+            }
+            return Ok(());
+        }
+        // Double support: SoT₁ on the nominal reference, the clock at the real rate.
+        self.patient_tau.fill(0.0);
+        pb.sample_into(self.clock, &mut self.reference);
+        self.state = ScheduleState { split: false, t_r: self.clock, rate: 1.0, ..ScheduleState::default() };
+        self.clock += dt;
+        self.passive.tick(&self.reference, m)?;
+        Ok(())
+    }
+
+    /// Lift-off at real time `t` into single-support segment `k`: builds the step's path from
+    /// the playback's swing trajectory, blended from the last swing targets (§3.2.3).
+    /// Allocates nothing but the step's record.
+    fn lift_off(&mut self, pb: &Playback, k: usize, t: f64) -> Result<(), RehabilitationError> {
+        let seg = pb.segments()[k];
+        // A step that follows another one at once starts where that one ended.
+        let t = match self.next_lift.take() {
+            Some(tl) if (t - tl).abs() <= self.passive.settings().dt => tl,
+            _ => t - (self.clock - seg.start).max(0.0),
+        };
+        pb.sample_segment_into(k, 0.0, &mut self.scratch);
+        let support = self.scratch.contacts[0];
+        let foot = (0..self.leg_joints.len()).find(|&f| f != support).unwrap_or(0);
+        let step = self.steps_started;
+        self.steps_started += 1;
+        // The path covers the whole single support: the step's local time is `t − t_lift`.
+        let local0 = 0.0;
+        // Blend from the last targets (the passive controller's) once it has run.
+        pb.sample_segment_into(k, local0, &mut self.scratch);
+        let out = self.passive.output();
+        let have_targets = self.passive.started();
+        for (i, &j) in self.leg_joints[foot].iter().enumerate() {
+            let a = self.actuated_pos[j];
+            // Position and velocity of the targets are kept; the acceleration is the nominal one:
+            // the SoT's q̈ at lift-off carries the stance tasks' feedback (up to 130 rad/s² was
+            // measured on the flat-foot gait), which a blend over the step turns into a 2 rad
+            // detour of the swing path (docs/rehabilitation-controller.md).
+            let _ = out.qdd[j];
+            let (dq, dv, da) = if have_targets {
+                (out.q_target[a] - self.scratch.q[j], out.v_target[a] - self.scratch.v[j], 0.0)
+            } else {
+                (0.0, 0.0, 0.0)
+            };
+            self.blend.dq[i] = dq;
+            self.blend.dv[i] = dv;
+            self.blend.da[i] = da;
+        }
+        let duration = seg.duration - local0;
+        let (path, scratch, joints, blend) = (&mut self.path, &mut self.scratch, &self.leg_joints[foot], &self.blend);
+        let mut sample = |u: f64, q: &mut [f64], v: &mut [f64], a: &mut [f64]| {
+            pb.sample_segment_into(k, local0 + u, scratch);
+            for (i, &j) in joints.iter().enumerate() {
+                q[i] = scratch.q[j];
+                v[i] = scratch.v[j];
+                a[i] = scratch.a[j];
+            }
+        };
+        path.build(duration, &mut sample, Some(blend))
+            .map_err(|e| RehabilitationError::Step { step, message: e.to_string() })?;
+        let profiled = self.patient.applies_to(step);
+        self.records.push(StepRecord {
+            step,
+            start_s: t,
+            nominal_duration_s: duration,
+            length: self.path.length(),
+            ..StepRecord::default()
+        });
+        self.split = Some(Split {
+            step,
+            segment: k,
+            foot,
+            t_lift: t,
+            duration,
+            sigma: 0.0,
+            profiled,
+            rates: (0.0, 0.0, 0.0, 0),
+        });
+        Ok(())
+    }
+}
+
+/// Distance of the reference CoP outside the support foot's sole rectangle (yawed), at the
+/// reference configuration.
+fn sole_excursion(model: &Model, data: &mut Data<f64>, r: &Reference, frame: FrameId, sole: [f64; 2]) -> f64 {
+    forward_kinematics(model, data, &r.q);
+    let x = exo_model::frame_placement(model, data, frame);
+    let d = [r.cop[0] - x.trans.0[0], r.cop[1] - x.trans.0[1]];
+    let (c, s) = (x.rot.0[0][0], x.rot.0[1][0]);
+    let n = (c * c + s * s).sqrt().max(1e-9);
+    let (c, s) = (c / n, s / n);
+    let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
+    let ex = (local[0].abs() - sole[0]).max(0.0);
+    let ey = (local[1].abs() - sole[1]).max(0.0);
+    ex.hypot(ey)
+}
+
+/// Thesis (3.9)–(3.11) literally: `τ_GC = H^sw (H_M [I − J_M] Hᵀ)⁺ H_M [I − J_M] C_R(q, 0)`,
+/// `J_M = Jᵀ (J M_R⁻¹ Jᵀ)⁻¹ J M_R⁻¹`, `H_M = H M_R⁻¹`, with `J` the support foot's Jacobian and
+/// H the actuated rows: the actuated torques that give no actuated acceleration under gravity
+/// with the support foot held. Returns all actuated torques (actuated order). For tests and
+/// documentation: the tick uses the closed form (the swing rows of `G_R(q)`).
+pub fn gravity_compensation_projected(model: &Model, q: &[f64], support: FrameId) -> Vec<f64> {
+    use nalgebra::DMatrix;
+    let nv = model.nv();
+    let mut data = Data::<f64>::new(model);
+    crba(model, &mut data, q);
+    let m = data.m.clone();
+    let c = gravity(model, &mut data, q).clone();
+    forward_kinematics(model, &mut data, q);
+    let j = frame_jacobian(model, &mut data, support, ReferenceFrame::LocalWorldAligned).clone();
+    let minv = m.clone().cholesky().expect("M is positive definite").inverse();
+    let jm = j.transpose() * (&j * &minv * j.transpose()).try_inverse().expect("J M⁻¹ Jᵀ invertible") * &j * &minv;
+    let actuated: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+    let nu = actuated.len();
+    let mut h = DMatrix::<f64>::zeros(nu, nv);
+    for (r, &a) in actuated.iter().enumerate() {
+        h[(r, a)] = 1.0;
+    }
+    let hm = &h * &minv;
+    let p = DMatrix::<f64>::identity(nv, nv) - jm;
+    let lhs = &hm * &p * h.transpose();
+    let rhs = &hm * &p * c;
+    let tau = lhs.pseudo_inverse(1e-12).expect("SVD") * rhs;
+    tau.iter().copied().collect()
+}

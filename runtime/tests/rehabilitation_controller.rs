@@ -1,0 +1,141 @@
+//! The split-leg rehabilitation controller (thesis chapter 3) in closed loop on the committed
+//! gaits, and its gravity compensation against thesis (3.9)–(3.11).
+
+use std::path::PathBuf;
+
+use exo_model::{BaseKind, Data, forward_kinematics, gravity, load_urdf};
+use exo_run::play::{ControllerKind, PlaySettings, PlaySummary, play, read_artifact};
+use exo_run::playback::Playback;
+use exo_run::rehabilitation_controller::gravity_compensation_projected;
+use exo_run::simulated_patient::SimulatedPatient;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn run(gait: &str, patient: &str) -> Result<PlaySummary, String> {
+    let art = read_artifact(&root().join(format!("generated/{gait}.bin")), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, gait, BaseKind::Floating).unwrap();
+    let patient = SimulatedPatient::from_toml_str(patient, "test patient")?;
+    let settings = PlaySettings { kind: ControllerKind::Tr, patient, ..PlaySettings::default() };
+    play(art, gait, &model, &settings).map_err(|e| e.to_string())
+}
+
+#[test]
+fn gravity_compensation_is_thesis_3_9_on_the_swing_leg() {
+    // (3.9)–(3.11) with the support foot held, against the closed form used every tick: the
+    // swing rows of G_R(q), on the robot-only model, at single-support states of both gaits.
+    let robot = load_urdf(&root().join("problems/atalante/atalante_patient_robot.urdf"), BaseKind::Floating).unwrap();
+    let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+    let pb = Playback::new(art, 10.0, "flatfoot").unwrap();
+    let mut r = pb.reference();
+    let mut data = Data::<f64>::new(&robot);
+    let actuated: Vec<usize> = robot.actuated().map(|j| j.idx).collect();
+    let mut checked = 0;
+    for seg in pb.segments().iter().filter(|s| pb.artifact().domains[s.domain].contacts.len() == 1).take(3) {
+        pb.sample_into(seg.start + 0.4 * seg.duration, &mut r);
+        let support_name = &pb.artifact().contact_frames[r.contacts[0]];
+        let swing_name = &pb.artifact().contact_frames[1 - r.contacts[0]];
+        let support = robot.frame_id(support_name).unwrap();
+        let swing_body = robot.frames[robot.frame_id(swing_name).unwrap()].parent.unwrap();
+        let swing: Vec<usize> = robot.supports[swing_body]
+            .iter()
+            .map(|&j| &robot.joints[j])
+            .filter(|j| !j.is_base)
+            .map(|j| j.idx)
+            .collect();
+        assert_eq!(swing.len(), 6);
+        let projected = gravity_compensation_projected(&robot, &r.q, support);
+        forward_kinematics(&robot, &mut data, &r.q);
+        let g = gravity(&robot, &mut data, &r.q).clone();
+        for &j in &swing {
+            let k = actuated.iter().position(|&a| a == j).unwrap();
+            assert!(
+                (projected[k] - g[j]).abs() < 1e-6 * (1.0 + g[j].abs()),
+                "joint {j}: (3.9) {} vs G_R {}",
+                projected[k],
+                g[j]
+            );
+        }
+        // And it is not trivially zero: the swing hip holds the leg's weight.
+        assert!(swing.iter().map(|&j| g[j].abs()).fold(0.0, f64::max) > 5.0);
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+#[test]
+fn nominal_patient_walks_both_gaits_like_the_passive_controller() {
+    for gait in ["flatfoot", "footrolling"] {
+        let s = run(gait, "").unwrap();
+        assert!(!s.fell && s.stopped.is_none(), "{gait}: {s:?}");
+        assert!(s.max_com_error_m < 0.02, "{gait}: CoM error {} m", s.max_com_error_m);
+        assert_eq!(s.controller, "tr");
+        assert!(s.per_step.len() >= 9, "{gait}: {} steps", s.per_step.len());
+        for st in s.per_step.iter().filter(|x| x.completed) {
+            // σ reaches L_max at the nominal pace, in the nominal time.
+            assert!((st.sigma_end - st.length).abs() < 1e-9);
+            assert!((st.rate_min - 1.0).abs() < 1e-12 && (st.rate_max - 1.0).abs() < 1e-12);
+            assert!((st.duration_s - st.nominal_duration_s).abs() < 1e-9, "{gait}: {st:?}");
+            assert_eq!(st.pulls_on_ground_ticks, 0);
+            // Targets continuous at the switches (no jump beyond a tick of acceleration).
+            for j in [st.lift_off_jump, st.touch_down_jump] {
+                assert!(j[0] < 1e-3 && j[1] < 0.25, "{gait} step {}: target jump {j:?}", st.step);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_slow_down_lengthens_every_step_by_its_phase_deficit() {
+    // Thesis Fig. 3.19's profile on the flat-foot gait: each step lasts (1 − η̄) Δτ longer.
+    let s = run("flatfoot", "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsmoothing = 0.05\n").unwrap();
+    assert!(!s.fell && s.stopped.is_none(), "{s:?}");
+    let done: Vec<_> = s.per_step.iter().filter(|x| x.completed).collect();
+    assert!(done.len() >= 5);
+    for st in done {
+        assert!((st.duration_s - st.nominal_duration_s - 0.4 * 0.9).abs() < 2e-3, "{st:?}");
+        assert!((st.rate_min - 0.6).abs() < 1e-3 && (st.rate_max - 1.0).abs() < 1e-3, "{st:?}");
+    }
+    // Only the listed steps change.
+    let s = run("flatfoot", "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsteps = [2]\n").unwrap();
+    for st in s.per_step.iter().filter(|x| x.completed) {
+        let slowed = st.duration_s > st.nominal_duration_s + 0.1;
+        assert_eq!(slowed, st.step == 2, "{st:?}");
+    }
+}
+
+#[test]
+fn a_profile_that_cannot_reach_l_max_is_refused_before_the_run() {
+    // The foot-rolling steps last 0.81 s: the Fig. 3.19 slow-down does not end within them.
+    let e = run("footrolling", "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\n").unwrap_err();
+    assert!(e.contains("L_max") && e.contains("step 0"), "{e}");
+}
+
+#[test]
+fn a_patient_holding_the_leg_back_slows_the_swing_and_lengthens_the_step() {
+    let walking = run("flatfoot", "[torque]\nmagnitude = 0.0\nonset = 0.2\nduration = 0.4\n").unwrap();
+    let holding = run("flatfoot", "[torque]\nmagnitude = -40.0\nonset = 0.2\nduration = 0.4\n").unwrap();
+    for s in [&walking, &holding] {
+        assert!(s.stopped.is_none(), "{s:?}");
+    }
+    let mean_duration = |s: &PlaySummary| {
+        let d: Vec<f64> = s.per_step.iter().filter(|x| x.completed).skip(1).map(|x| x.duration_s).collect();
+        d.iter().sum::<f64>() / d.len() as f64
+    };
+    let min_rate = |s: &PlaySummary| s.per_step.iter().skip(1).map(|x| x.rate_min).fold(f64::INFINITY, f64::min);
+    assert!(
+        mean_duration(&holding) > mean_duration(&walking) + 0.05,
+        "{} vs {}",
+        mean_duration(&holding),
+        mean_duration(&walking)
+    );
+    assert!(min_rate(&holding) < 0.5, "σ̇/ṡ min {}", min_rate(&holding));
+    assert!(mean_duration(&holding) > 1.0, "held steps last longer than the nominal 1 s: {}", mean_duration(&holding));
+}
+
+#[test]
+fn patient_and_controller_errors_are_clear() {
+    let e = run("flatfoot", "[velocity]\neta_bar = 0.6\n").unwrap_err();
+    assert!(e.contains("test patient") && e.contains("t_eta"), "{e}");
+}
