@@ -288,7 +288,7 @@ impl RehabilitationController {
             reference: pb.reference(),
             scratch: pb.reference(),
             state: ScheduleState::default(),
-            records: Vec::new(),
+            records: Vec::with_capacity(pb.steps() + 1),
             sw_q: vec![0.0; leg],
             sw_v: vec![0.0; leg],
             sw_a: vec![0.0; leg],

@@ -9,6 +9,8 @@ use exo_run::playback::Playback;
 use exo_run::rehabilitation_controller::gravity_compensation_projected;
 use exo_run::simulated_patient::SimulatedPatient;
 
+mod common;
+
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -138,4 +140,43 @@ fn a_patient_holding_the_leg_back_slows_the_swing_and_lengthens_the_step() {
 fn patient_and_controller_errors_are_clear() {
     let e = run("flatfoot", "[velocity]\neta_bar = 0.6\n").unwrap_err();
     assert!(e.contains("test patient") && e.contains("t_eta"), "{e}");
+}
+
+#[test]
+fn a_tick_allocates_nothing_lift_offs_included() {
+    // Open loop (the measured state is the controller's own reference), over a whole walk with a
+    // slow-down: every lift-off builds its path into storage allocated at start-up.
+    use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings};
+    use exo_run::rehabilitation_controller::{RehabilitationController, RehabilitationSettings};
+    let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot", BaseKind::Floating).unwrap();
+    let feet = exo_run::play::feet_of(&art, "flatfoot").unwrap();
+    let pb = Playback::new(art, 10.0, "flatfoot").unwrap();
+    let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+    let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();
+    let patient =
+        SimulatedPatient::from_toml_str("[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\n", "x").unwrap();
+    let soles = feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect();
+    let mut rh =
+        RehabilitationController::new(&model, None, &pb, passive, patient, soles, RehabilitationSettings::default())
+            .unwrap();
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    let (mut q, mut v) = (r.q.clone(), r.v.clone());
+    let mut cop = r.cop;
+    rh.tick(&pb, 0.0, &Measured { q: &q, v: &v, cop }).unwrap();
+    let before = common::allocations();
+    let mut lift_offs = 0;
+    let mut was_split = false;
+    for i in 1..6000 {
+        q.copy_from_slice(&rh.reference().q);
+        v.copy_from_slice(&rh.reference().v);
+        cop = rh.reference().cop;
+        rh.tick(&pb, i as f64 * 1e-3, &Measured { q: &q, v: &v, cop }).unwrap();
+        let split = rh.state().split;
+        lift_offs += usize::from(split && !was_split);
+        was_split = split;
+    }
+    assert_eq!(common::allocations() - before, 0);
+    assert!(lift_offs >= 1 && rh.steps().len() >= 4, "{lift_offs} lift-offs, {} steps", rh.steps().len());
 }
