@@ -18,7 +18,8 @@ use crate::rehabilitation_controller::{
 };
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, SotStatusRecord,
-    TickRecord, VirtualGuidesRecord, plots::write_balance_plots,
+    TickRecord, VirtualGuidesRecord,
+    plots::{StepSeries, write_balance_plots, write_step_plot},
 };
 use crate::simulated_patient::SimulatedPatient;
 
@@ -308,6 +309,8 @@ pub fn play(
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
     let mut q_joints = vec![0.0; actuated.len()];
     let mut series = BalanceSeries::default();
+    // Per split step, for the view of thesis Fig. 3.19 (with --plots).
+    let mut step_series: Vec<StepSeries> = Vec::new();
     let threshold = estimator.settings().contact_threshold;
     for i in 0..ticks {
         let t = i as f64 * dt;
@@ -369,6 +372,19 @@ pub fn play(
         let excursion = plant.ground_truth_cop(1.0).map_or(0.0, |p| outside(&polygons[r.segment], p));
         s.max_cop_excursion_m = s.max_cop_excursion_m.max(excursion);
         let split_step = schedule.filter(|st: &ScheduleState| st.split).map(|st| st.step);
+        if let (Some(k), Some(_)) = (split_step, &settings.plots) {
+            if step_series.last().is_none_or(|x| x.step != k) {
+                let poly = &polygons[r.segment];
+                let lo = poly.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+                let hi = poly.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+                step_series.push(StepSeries { step: k, polygon_y: (lo, hi), ..StepSeries::default() });
+            }
+            let st = step_series.last_mut().expect("just pushed");
+            st.time.push(t);
+            st.reference_cop_y.push(r.cop[1]);
+            st.reference_com_y.push(r.com[1]);
+            st.measured_com_y.push(c[1]);
+        }
         let reference =
             BalanceRecord { com: r.com, com_velocity: r.com_vel, dcm: r.dcm, cop: [r.cop[0], r.cop[1], 0.0] };
         let measured = BalanceRecord {
@@ -482,6 +498,18 @@ pub fn play(
     }
     if let Some(dir) = &settings.plots {
         write_balance_plots(&series, dir).map_err(|e| setup(format!("{}: {e}", dir.display())))?;
+        // The step whose reference CoP leaves its sole the most (the first step if none does).
+        if let Controller::Split(c) = &ctl {
+            let worst = c
+                .steps()
+                .iter()
+                .max_by(|a, b| a.reference_cop_excursion_m.total_cmp(&b.reference_cop_excursion_m))
+                .filter(|x| x.reference_cop_excursion_m > 0.0)
+                .map_or(1.min(step_series.len().saturating_sub(1)), |x| x.step);
+            if let Some(st) = step_series.iter().find(|x| x.step == worst).or(step_series.first()) {
+                write_step_plot(st, dir).map_err(|e| setup(format!("{}: {e}", dir.display())))?;
+            }
+        }
     }
     Ok(s)
 }

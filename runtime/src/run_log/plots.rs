@@ -90,6 +90,50 @@ pub fn write_balance_plots(series: &BalanceSeries, dir: &Path) -> Result<Vec<Pat
     Ok(written)
 }
 
+/// One single-support step of the rehabilitation controller, for the view of thesis Fig. 3.19.
+#[derive(Clone, Debug, Default)]
+pub struct StepSeries {
+    pub step: usize,
+    /// Time [s], the reference CoP p_y^TR, the reference CoM c_y^TR and the measured CoM c_y.
+    pub time: Vec<f64>,
+    pub reference_cop_y: Vec<f64>,
+    pub reference_com_y: Vec<f64>,
+    pub measured_com_y: Vec<f64>,
+    /// The support polygon's y extent during the step.
+    pub polygon_y: (f64, f64),
+}
+
+/// The file written by [`write_step_plot`].
+pub const STEP_FILE: &str = "tr_step_y.png";
+
+/// Thesis Fig. 3.19: the time-rescaled CoP reference p_y^TR against the support polygon, with
+/// the reference and the measured CoM along y, over one step; into `dir/tr_step_y.png`.
+pub fn write_step_plot(step: &StepSeries, dir: &Path) -> Result<PathBuf, PlotError> {
+    if step.time.is_empty() {
+        return Err(PlotError::Empty { path: dir.join(STEP_FILE).display().to_string() });
+    }
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::CreateDir { path: dir.display().to_string(), source })?;
+    let idx = decimated(step.time.len());
+    let pick = |v: &[f64]| -> Vec<(f64, f64)> { idx.iter().map(|&i| (step.time[i], v[i])).collect() };
+    let panel = Panel {
+        title: format!("step {}: p_y^TR against the support polygon, CoM reference and measured (y)", step.step),
+        x_label: "t (s)".into(),
+        y_label: "y (m)".into(),
+        y_range: None,
+        series: vec![
+            Series::HLine { label: "support polygon".into(), y: step.polygon_y.0, color: colors::BLACK },
+            Series::HLine { label: String::new(), y: step.polygon_y.1, color: colors::BLACK },
+            line("reference CoP p_y^TR".into(), pick(&step.reference_cop_y), colors::ORANGE, true),
+            line("reference CoM c_y^TR".into(), pick(&step.reference_com_y), colors::BLUE, true),
+            line("measured CoM c_y".into(), pick(&step.measured_com_y), colors::RED, false),
+        ],
+    };
+    let path = dir.join(STEP_FILE);
+    write_png_atomic(&path, &[panel], WIDTH, 600)
+        .map_err(|e| PlotError::Draw { path: path.display().to_string(), message: format!("{e:#}") })?;
+    Ok(path)
+}
+
 /// At most [`MAX_POINTS`] indices spread evenly over `0..n`, the last included.
 fn decimated(n: usize) -> Vec<usize> {
     if n <= MAX_POINTS {
