@@ -180,3 +180,46 @@ fn a_tick_allocates_nothing_lift_offs_included() {
     assert_eq!(common::allocations() - before, 0);
     assert!(lift_offs >= 1 && rh.steps().len() >= 4, "{lift_offs} lift-offs, {} steps", rh.steps().len());
 }
+
+#[test]
+fn gravity_compensation_holds_a_swing_leg_still_in_the_plant() {
+    // The robot hung by its back 1.5 m above the ground (a fixed base), legs in a swing posture:
+    // with the gravity torques of the model on every joint the legs stay still in MuJoCo; without
+    // them they fall away.
+    use exo_run::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+    let text = std::fs::read_to_string(root().join("problems/atalante/atalante_patient_robot.urdf")).unwrap();
+    let hung = text.replacen(
+        "<link name=\"back\">",
+        "<link name=\"world\"/>\n  <joint name=\"mount\" type=\"fixed\"><parent link=\"world\"/><child link=\"back\"/><origin xyz=\"0 0 1.5\" rpy=\"0 0 0\"/></joint>\n  <link name=\"back\">",
+        1,
+    );
+    let model = exo_model::parse_urdf(&hung, "hung robot", BaseKind::Fixed).unwrap();
+    let settings = PlantSettings::new(vec![
+        FootSpec::new("left", "left_sole", 0.30, 0.15),
+        FootSpec::new("right", "right_sole", 0.30, 0.15),
+    ]);
+    let mut q = vec![0.0; model.nq()];
+    for (name, value) in
+        [("left_hip_sagittal", -0.5), ("left_knee", 0.8), ("left_ankle_sagittal", -0.2), ("right_hip_frontal", 0.1)]
+    {
+        q[model.joints.iter().find(|j| j.name == name).unwrap().idx] = value;
+    }
+    let drift = |compensate: bool| {
+        let mut plant = Plant::new(&model, None, settings.clone(), PlantPerturbations::default()).unwrap();
+        plant.reset(&q, &vec![0.0; model.nv()]).unwrap();
+        let mut data = Data::<f64>::new(&model);
+        let mut worst = 0.0f64;
+        for _ in 0..1000 {
+            let g = gravity(&model, &mut data, plant.q()).clone();
+            let tau: Vec<f64> = if compensate { g.iter().copied().collect() } else { vec![0.0; model.nv()] };
+            plant.step(&tau).unwrap();
+            worst = plant.q().iter().zip(&q).fold(worst, |w, (a, b)| w.max((a - b).abs()));
+        }
+        worst
+    };
+    let held = drift(true);
+    let free = drift(false);
+    eprintln!("gravity compensation: held {held:.2e} rad, free {free:.3} rad over 1 s");
+    assert!(held < 1e-3, "the compensated legs moved {held} rad in 1 s");
+    assert!(free > 0.1, "the uncompensated legs moved only {free} rad");
+}
