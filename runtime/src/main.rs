@@ -380,6 +380,12 @@ fn play_command(
             None if s.stopped.is_some() => println!("STOPPED: {}", s.stopped.as_deref().unwrap_or("")),
             None => println!("walked {:.3} s without falling", s.duration_s),
         }
+        if let Some(t) = s.diverged_at_s {
+            println!(
+                "DIVERGED at {t:.3} s: the CoM strayed more than {} m from its reference",
+                exo_run::play::DIVERGENCE_M
+            );
+        }
         println!(
             "distance {:.3} m, {} steps, max CoM error {:.3} m, max CoP excursion {:.4} m, tick mean {:.1} us p99 {:.1} us max {:.1} us",
             s.distance_m,

@@ -61,6 +61,11 @@ impl Default for PlaySettings {
     }
 }
 
+/// The horizontal distance between the CoM and its reference beyond which a run is reported as
+/// diverged (`PlaySummary::diverged_at_s`) [m]: half a step, a quarter of the sole's diagonal
+/// beyond its length.
+pub const DIVERGENCE_M: f64 = 0.25;
+
 /// The controller of a run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -119,6 +124,9 @@ pub struct PlaySummary {
     pub distance_m: f64,
     /// Largest horizontal distance between the CoM and its reference [m].
     pub max_com_error_m: f64,
+    /// When the CoM first strayed more than [`DIVERGENCE_M`] from its reference, if it did: the
+    /// walk is no longer the planned one even if the robot is still up.
+    pub diverged_at_s: Option<f64>,
     /// Largest distance of the measured CoP outside the support polygon [m].
     pub max_cop_excursion_m: f64,
     pub tick_us: TickStats,
@@ -296,6 +304,7 @@ pub fn play(
         steps: 0,
         distance_m: 0.0,
         max_com_error_m: 0.0,
+        diverged_at_s: None,
         max_cop_excursion_m: 0.0,
         tick_us: TickStats::default(),
         stopped: None,
@@ -368,7 +377,11 @@ pub fn play(
         let tau = out.tau.clone();
         // Judge on the ground truth.
         let c = plant.com();
-        s.max_com_error_m = s.max_com_error_m.max(((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt());
+        let com_error = ((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt();
+        s.max_com_error_m = s.max_com_error_m.max(com_error);
+        if com_error > DIVERGENCE_M && s.diverged_at_s.is_none() {
+            s.diverged_at_s = Some(t);
+        }
         let excursion = plant.ground_truth_cop(1.0).map_or(0.0, |p| outside(&polygons[r.segment], p));
         s.max_cop_excursion_m = s.max_cop_excursion_m.max(excursion);
         let split_step = schedule.filter(|st: &ScheduleState| st.split).map(|st| st.step);

@@ -72,6 +72,7 @@ fn nominal_patient_walks_both_gaits_like_the_passive_controller() {
         let s = run(gait, "").unwrap();
         assert!(!s.fell && s.stopped.is_none(), "{gait}: {s:?}");
         assert!(s.max_com_error_m < 0.02, "{gait}: CoM error {} m", s.max_com_error_m);
+        assert_eq!(s.diverged_at_s, None);
         assert_eq!(s.controller, "tr");
         assert!(s.per_step.len() >= 9, "{gait}: {} steps", s.per_step.len());
         for st in s.per_step.iter().filter(|x| x.completed) {
