@@ -54,11 +54,18 @@ pub struct RehabilitationSettings {
     pub path_intervals: usize,
     /// Upper bound of σ̇ from (3.14), as a multiple of the nominal ṡ.
     pub max_rate: f64,
+    /// Duration of the lift-off blend of the targets' acceleration [s] (`LiftOffBlend`).
+    pub acceleration_window: f64,
 }
 
 impl Default for RehabilitationSettings {
     fn default() -> Self {
-        RehabilitationSettings { synchronisation: Synchronisation::TimeRescaling, path_intervals: 100, max_rate: 3.0 }
+        RehabilitationSettings {
+            synchronisation: Synchronisation::TimeRescaling,
+            path_intervals: 100,
+            max_rate: 3.0,
+            acceleration_window: 0.05,
+        }
     }
 }
 
@@ -111,11 +118,16 @@ pub struct StepRecord {
     pub fell: bool,
     /// The schedule completed the step (σ reached L_max) before the run ended.
     pub completed: bool,
-    /// Largest jump of the joint targets at the switches SoT₁ → SoT₂ (lift-off) and SoT₂ → SoT₁
-    /// (or the next SoT₂, at touch-down): `max |q_t(k) − q_t(k−1) − q̇_t(k−1) dt|` [rad], and the
-    /// same on the target velocities `|q̇_t(k) − q̇_t(k−1)|` [rad/s], over the actuated joints.
-    pub lift_off_jump: [f64; 2],
-    pub touch_down_jump: [f64; 2],
+    /// Largest jump of the joint targets at the switches SoT₁ → SoT₂ (lift-off: over the swing
+    /// leg's joints, whose path starts there) and SoT₂ → SoT₁ (or the next SoT₂, at touch-down:
+    /// over every actuated joint): `|q_t(k) − q_t(k−1) − q̇_t(k−1) dt|` [rad],
+    /// `|q̇_t(k) − q̇_t(k−1)|` [rad/s], and the change of the targets' acceleration (finite
+    /// differences of q̇_t) [rad/s²].
+    pub lift_off_jump: [f64; 3],
+    pub touch_down_jump: [f64; 3],
+    /// The largest change of the targets' acceleration from one tick to the next over the
+    /// step's other ticks [rad/s²], to compare the switches with.
+    pub acceleration_change_max: f64,
 }
 
 /// Errors of the split-leg controller.
@@ -192,6 +204,8 @@ pub struct RehabilitationController {
     /// The joint targets of the previous tick, and whether this tick follows a switch.
     prev_q_t: Vec<f64>,
     prev_v_t: Vec<f64>,
+    /// The target velocities two ticks ago (for the targets' acceleration at lift-off).
+    prev2_v_t: Vec<f64>,
     touched_down: bool,
     pending_touch_down: bool,
 }
@@ -300,7 +314,13 @@ impl RehabilitationController {
             sw_mv: vec![0.0; leg],
             kp: vec![ps.pd_kp; leg],
             kd: vec![ps.pd_kd; leg],
-            blend: LiftOffBlend { dq: vec![0.0; leg], dv: vec![0.0; leg], da: vec![0.0; leg] },
+            blend: LiftOffBlend {
+                dq: vec![0.0; leg],
+                dv: vec![0.0; leg],
+                da: vec![0.0; leg],
+                acceleration_window: settings.acceleration_window,
+            },
+            prev2_v_t: vec![0.0; model.nv() - model.n_base()],
             actuated_pos,
             patient_tau: vec![0.0; model.nv() - model.n_base()],
             next_lift: None,
@@ -354,6 +374,7 @@ impl RehabilitationController {
         let had_targets = self.passive.started();
         {
             let out = self.passive.output();
+            std::mem::swap(&mut self.prev2_v_t, &mut self.prev_v_t);
             self.prev_q_t.copy_from_slice(&out.q_target);
             self.prev_v_t.copy_from_slice(&out.v_target);
         }
@@ -363,21 +384,42 @@ impl RehabilitationController {
         let now = self.split.as_ref().map(|s| s.step);
         let lifted = had_targets && now.is_some() && now != was_split;
         let touched = std::mem::take(&mut self.touched_down);
-        if had_targets && (lifted || touched) {
+        if had_targets {
             let out = self.passive.output();
-            let (mut jq, mut jv) = (0.0f64, 0.0f64);
+            // Over every actuated joint, and over the swing leg's joints alone.
+            let (mut jq, mut jv, mut ja) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut sq, mut sv, mut sa) = (0.0f64, 0.0f64, 0.0f64);
+            let swing = self.split.as_ref().map(|sp| sp.foot);
             for k in 0..out.q_target.len() {
-                jq = jq.max((out.q_target[k] - self.prev_q_t[k] - self.prev_v_t[k] * dt).abs());
-                jv = jv.max((out.v_target[k] - self.prev_v_t[k]).abs());
+                let eq = (out.q_target[k] - self.prev_q_t[k] - self.prev_v_t[k] * dt).abs();
+                let ev = (out.v_target[k] - self.prev_v_t[k]).abs();
+                let (a_now, a_before) =
+                    ((out.v_target[k] - self.prev_v_t[k]) / dt, (self.prev_v_t[k] - self.prev2_v_t[k]) / dt);
+                let ea = (a_now - a_before).abs();
+                jq = jq.max(eq);
+                jv = jv.max(ev);
+                ja = ja.max(ea);
+                if swing.is_some_and(|f| self.leg_joints[f].iter().any(|&j| self.actuated_pos[j] == k)) {
+                    sq = sq.max(eq);
+                    sv = sv.max(ev);
+                    sa = sa.max(ea);
+                }
             }
             let n = self.records.len();
             if touched && n >= 1 {
                 // The step that ended is the last one, or the one before when the next began.
                 let k = if lifted && n >= 2 { n - 2 } else { n - 1 };
-                self.records[k].touch_down_jump = [jq, jv];
+                self.records[k].touch_down_jump = [jq, jv, ja];
             }
             if lifted && let Some(r) = self.records.last_mut() {
-                r.lift_off_jump = [jq, jv];
+                r.lift_off_jump = [sq, sv, sa];
+            }
+            if !lifted
+                && !touched
+                && now.is_some()
+                && let Some(r) = self.records.last_mut()
+            {
+                r.acceleration_change_max = r.acceleration_change_max.max(ja);
             }
         }
         Ok(self.passive.output())
@@ -610,13 +652,12 @@ impl RehabilitationController {
         let have_targets = self.passive.started();
         for (i, &j) in self.leg_joints[foot].iter().enumerate() {
             let a = self.actuated_pos[j];
-            // Position and velocity of the targets are kept; the acceleration is the nominal one:
-            // the SoT's q̈ at lift-off carries the stance tasks' feedback (up to 130 rad/s² was
-            // measured on the flat-foot gait), which a blend over the step turns into a 2 rad
-            // detour of the swing path (docs/rehabilitation-controller.md).
-            let _ = out.qdd[j];
+            // The targets' position, velocity and acceleration (finite difference of the last two
+            // target velocities) at lift-off; the acceleration is blended out within
+            // `acceleration_window` (`LiftOffBlend`).
+            let a_t = (out.v_target[a] - self.prev2_v_t[a]) / self.passive.settings().dt;
             let (dq, dv, da) = if have_targets {
-                (out.q_target[a] - self.scratch.q[j], out.v_target[a] - self.scratch.v[j], 0.0)
+                (out.q_target[a] - self.scratch.q[j], out.v_target[a] - self.scratch.v[j], a_t - self.scratch.a[j])
             } else {
                 (0.0, 0.0, 0.0)
             };

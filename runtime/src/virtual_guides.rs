@@ -37,15 +37,21 @@ pub enum VirtualGuidesError {
     Dimension { expected: usize, got: usize },
 }
 
-/// The lift-off smoothing of §3.2.3: `δ(t)` added to 𝒯^sw, a 5th-order polynomial per joint
-/// from `(δq, δv, δa)` at the start of the path to zero value, velocity and acceleration at its
-/// end, so that the swing targets stay C² across the switch SoT₁ → SoT₂.
+/// The lift-off smoothing of §3.2.3: `δ(t)` added to 𝒯^sw, 5th-order polynomials per joint from
+/// `(δq, δv, δa)` at the start of the path to zero value, velocity and acceleration, so that the
+/// swing targets stay C² across the switch SoT₁ → SoT₂. The position and velocity differences
+/// are blended over the whole path; the acceleration difference over `acceleration_window`
+/// seconds only (0: the whole path), because at lift-off it carries the stance tasks' feedback
+/// (docs/rehabilitation-controller.md: up to 130 rad/s², which a blend over a 1 s step turns into
+/// a 2 rad detour of the path; over 50 ms, 5 mrad).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LiftOffBlend {
     /// Last swing targets minus 𝒯^sw at the start (position, velocity, acceleration).
     pub dq: Vec<f64>,
     pub dv: Vec<f64>,
     pub da: Vec<f64>,
+    /// Duration of the acceleration blend [s] (0: the whole path).
+    pub acceleration_window: f64,
 }
 
 impl LiftOffBlend {
@@ -65,16 +71,19 @@ impl LiftOffBlend {
             1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4,
             -36.0 * u + 96.0 * u2 - 60.0 * u3,
         ];
+        let w = if self.acceleration_window > 0.0 { self.acceleration_window.min(d) } else { d };
+        let ua = (t / w).clamp(0.0, 1.0);
+        let (a2, a3, a4, a5) = (ua * ua, ua * ua * ua, ua * ua * ua * ua, ua * ua * ua * ua * ua);
         let h2 = [
-            0.5 * (u2 - 3.0 * u3 + 3.0 * u4 - u5),
-            0.5 * (2.0 * u - 9.0 * u2 + 12.0 * u3 - 5.0 * u4),
-            0.5 * (2.0 - 18.0 * u + 36.0 * u2 - 20.0 * u3),
+            0.5 * (a2 - 3.0 * a3 + 3.0 * a4 - a5),
+            0.5 * (2.0 * ua - 9.0 * a2 + 12.0 * a3 - 5.0 * a4),
+            0.5 * (2.0 - 18.0 * ua + 36.0 * a2 - 20.0 * a3),
         ];
-        let (a, b, c) = (self.dq[j], self.dv[j] * d, self.da[j] * d * d);
+        let (a, b, c) = (self.dq[j], self.dv[j] * d, self.da[j] * w * w);
         [
             a * h0[0] + b * h1[0] + c * h2[0],
-            (a * h0[1] + b * h1[1] + c * h2[1]) / d,
-            (a * h0[2] + b * h1[2] + c * h2[2]) / (d * d),
+            (a * h0[1] + b * h1[1]) / d + c * h2[1] / w,
+            (a * h0[2] + b * h1[2]) / (d * d) + c * h2[2] / (w * w),
         ]
     }
 }

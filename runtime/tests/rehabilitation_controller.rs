@@ -86,6 +86,17 @@ fn nominal_patient_walks_both_gaits_like_the_passive_controller() {
                 assert!(j[0] < 1e-3 && j[1] < 0.25, "{gait} step {}: target jump {j:?}", st.step);
             }
         }
+        // At lift-off the swing targets' acceleration changes no more than it does from one
+        // ordinary tick to the next (§3.2.3; at touch-down the thesis accepts a jump).
+        let ordinary = s.per_step.iter().map(|x| x.acceleration_change_max).fold(0.0, f64::max);
+        for st in &s.per_step {
+            assert!(
+                st.lift_off_jump[2] <= 2.0 * ordinary,
+                "{gait} step {}: {:?} vs {ordinary}",
+                st.step,
+                st.lift_off_jump
+            );
+        }
     }
 }
 

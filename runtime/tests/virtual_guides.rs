@@ -212,6 +212,7 @@ fn lift_off_blend_starts_at_the_targets_and_ends_on_the_trajectory() {
         dq: (0..DOF).map(|j| target_q[j] - q[j]).collect(),
         dv: (0..DOF).map(|j| target_v[j] - v[j]).collect(),
         da: (0..DOF).map(|j| target_a[j] - a[j]).collect(),
+        acceleration_window: 0.0,
     };
     for j in 0..DOF {
         let d0 = blend.eval(j, 0.0, T);
@@ -224,6 +225,22 @@ fn lift_off_blend_starts_at_the_targets_and_ends_on_the_trajectory() {
         let (dm, dp, dc) = (blend.eval(j, t - h, T), blend.eval(j, t + h, T), blend.eval(j, t, T));
         assert!(((dp[0] - dm[0]) / (2.0 * h) - dc[1]).abs() < 1e-6);
         assert!(((dp[1] - dm[1]) / (2.0 * h) - dc[2]).abs() < 1e-5);
+    }
+    // With a short acceleration window: the same start, the acceleration blended out by its end.
+    let short = LiftOffBlend { acceleration_window: 0.05, ..blend.clone() };
+    for j in 0..DOF {
+        let d0 = short.eval(j, 0.0, T);
+        assert!((d0[0] - short.dq[j]).abs() < 1e-15 && (d0[1] - short.dv[j]).abs() < 1e-12);
+        assert!((d0[2] - short.da[j]).abs() < 1e-9);
+        let (t, h) = (0.03, 1e-6);
+        let (dm, dp, dc) = (short.eval(j, t - h, T), short.eval(j, t + h, T), short.eval(j, t, T));
+        assert!(((dp[0] - dm[0]) / (2.0 * h) - dc[1]).abs() < 1e-6);
+        assert!(((dp[1] - dm[1]) / (2.0 * h) - dc[2]).abs() < 1e-5);
+        // Past the window only the position and velocity blends remain.
+        let full = blend.eval(j, 0.2, T);
+        let no_acc = LiftOffBlend { da: vec![0.0; DOF], ..blend.clone() }.eval(j, 0.2, T);
+        let s2 = short.eval(j, 0.2, T);
+        assert!((s2[0] - no_acc[0]).abs() < 1e-15 && (full[0] - no_acc[0]).abs() > 1e-6);
     }
     let mut p = SwingPath::new(DOF, 200);
     p.build(T, &mut traj, Some(&blend)).unwrap();
