@@ -54,9 +54,9 @@ struct WalkArgs {
     /// A gain as a TOML dotted key, over --gains (repeatable), e.g. `--gain pd_kp=4000`.
     #[arg(long = "gain")]
     gain: Vec<String>,
-    /// The controller: `passive` (SoT₁ throughout, thesis §2.3), or `tr`, the split-leg
-    /// rehabilitation controller with Time Rescaling (thesis chapter 3,
-    /// docs/rehabilitation-controller.md).
+    /// The controller: `passive` (SoT₁ throughout, thesis §2.3), `tr`, the split-leg
+    /// rehabilitation controller with Time Rescaling (thesis chapter 3), or `op`, the same with
+    /// Optimal Planning (thesis chapter 4; docs/rehabilitation-controller.md).
     #[arg(long, value_enum, default_value_t = ControllerArg::Passive)]
     controller: ControllerArg,
     /// The simulated patient (TOML, problems/patients/): a velocity profile (thesis (3.42)) or
@@ -69,6 +69,7 @@ struct WalkArgs {
 enum ControllerArg {
     Passive,
     Tr,
+    Op,
 }
 
 #[derive(Subcommand)]
@@ -253,8 +254,12 @@ fn bench_tick(
     let art = exo_run::play::read_artifact(path, None)?;
     let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
     let mut settings = exo_run::play::PlaySettings::default();
-    if controller == ControllerArg::Tr {
-        settings.kind = exo_run::play::ControllerKind::Tr;
+    if controller != ControllerArg::Passive {
+        settings.kind = if controller == ControllerArg::Op {
+            exo_run::play::ControllerKind::Op
+        } else {
+            exo_run::play::ControllerKind::Tr
+        };
         if let Some(p) = patient {
             settings.patient = exo_run::simulated_patient::SimulatedPatient::load(p).map_err(anyhow::Error::msg)?;
         }
@@ -290,6 +295,7 @@ fn bench_tick(
         let what = match controller {
             ControllerArg::Passive => "estimator + SoT1 + PD",
             ControllerArg::Tr => "estimator + Virtual Guides + TR + SoT2 + PD",
+            ControllerArg::Op => "estimator + Virtual Guides + OP (Algorithm 1) + SoT2 + PD",
         };
         println!("controller tick ({what}) over {} ticks of {origin}, {repeats} walks:", best.len());
         println!(
@@ -339,6 +345,7 @@ fn play_setup(
     let kind = match walk.controller {
         ControllerArg::Passive => exo_run::play::ControllerKind::Passive,
         ControllerArg::Tr => exo_run::play::ControllerKind::Tr,
+        ControllerArg::Op => exo_run::play::ControllerKind::Op,
     };
     let patient = match &walk.patient {
         Some(p) if kind == exo_run::play::ControllerKind::Passive => {

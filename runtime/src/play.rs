@@ -74,6 +74,8 @@ pub enum ControllerKind {
     Passive,
     /// The split-leg rehabilitation controller with Time Rescaling (thesis chapter 3).
     Tr,
+    /// The same controller with Optimal Planning (thesis chapter 4, Fig. 4.1).
+    Op,
 }
 
 impl ControllerKind {
@@ -81,6 +83,7 @@ impl ControllerKind {
         match self {
             ControllerKind::Passive => "passive",
             ControllerKind::Tr => "tr",
+            ControllerKind::Op => "op",
         }
     }
 }
@@ -239,7 +242,7 @@ pub fn play(
     let dt = passive.settings().dt;
     let mut ctl = match settings.kind {
         ControllerKind::Passive => Controller::Passive(Box::new(passive)),
-        ControllerKind::Tr => Controller::Split(Box::new(
+        ControllerKind::Tr | ControllerKind::Op => Controller::Split(Box::new(
             RehabilitationController::new(
                 model,
                 settings.robot.as_ref(),
@@ -248,7 +251,11 @@ pub fn play(
                 settings.patient.clone(),
                 feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect(),
                 RehabilitationSettings {
-                    synchronisation: Synchronisation::TimeRescaling,
+                    synchronisation: if settings.kind == ControllerKind::Op {
+                        Synchronisation::OptimalPlanning
+                    } else {
+                        Synchronisation::TimeRescaling
+                    },
                     ..RehabilitationSettings::default()
                 },
             )

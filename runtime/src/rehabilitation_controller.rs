@@ -29,8 +29,15 @@
 //! [`gravity_compensation_projected`] evaluates (3.9)–(3.11) literally, and the tests check that
 //! they agree.
 
-use exo_model::{Data, FrameId, Model, ReferenceFrame, crba, forward_kinematics, frame_jacobian, gravity};
+use exo_model::{
+    Data, FrameId, Model, ReferenceFrame, center_of_mass, center_of_mass_velocity, crba, forward_kinematics,
+    forward_kinematics_velocity, frame_jacobian, gravity,
+};
 
+use crate::lip::{AxisState, LipState};
+
+use crate::optimal_planning::artifact_step::nominal_step_of_segment;
+use crate::optimal_planning::{FreeFinalTimePlanner, NominalStep, PlanSource, PlannerSettings};
 use crate::passive_controller::{Measured, PassiveController, PassiveError, PassiveOutput, SwingCommand};
 use crate::playback::{Playback, Reference};
 use crate::simulated_patient::SimulatedPatient;
@@ -43,6 +50,9 @@ use crate::virtual_guides::{LiftOffBlend, SwingPath, path_pd, schedule_velocity}
 pub enum Synchronisation {
     /// Time Rescaling (3.33)–(3.34).
     TimeRescaling,
+    /// Optimal Planning (thesis §4.1.3, Algorithm 1, Fig. 4.1): the free-final-time LIP planner
+    /// filters the patient's velocity; the swing leg follows σ^opt, the support leg ξ^opt, p^OP.
+    OptimalPlanning,
 }
 
 /// Settings of the split-leg controller (the support leg's are the passive controller's).
@@ -128,6 +138,13 @@ pub struct StepRecord {
     /// The largest change of the targets' acceleration from one tick to the next over the
     /// step's other ticks [rad/s²], to compare the switches with.
     pub acceleration_change_max: f64,
+    /// Optimal Planning: ticks where T^opt ≠ Tᵗ, the largest |T^opt − Tᵗ| [s], ticks without a
+    /// better feasible time than the last plan (kept), and whether the step was planned at all
+    /// (false: no LIP plan from the measured or the nominal state, Time Rescaling instead).
+    pub op_retimed_ticks: usize,
+    pub op_max_time_change_s: f64,
+    pub op_empty_set_ticks: usize,
+    pub op_planned: bool,
 }
 
 /// Errors of the split-leg controller.
@@ -139,6 +156,17 @@ pub enum RehabilitationError {
     Controller(#[from] PassiveError),
     #[error("step {step}: {message}")]
     Step { step: usize, message: String },
+}
+
+/// The Optimal Planning strategy's state: one planner per distinct LIP (ω, support polygon) of
+/// the walk's single-support steps, built at start-up.
+struct OptimalPlanningState {
+    planners: Vec<FreeFinalTimePlanner>,
+    /// The planner of the current step, and the step's support-foot frame origin (world x-y).
+    active: Option<usize>,
+    origin: [f64; 2],
+    margin: [f64; 2],
+    last_sigma_dot: f64,
 }
 
 struct Split {
@@ -201,6 +229,7 @@ pub struct RehabilitationController {
     /// Real time at which the next single support starts, when the last one ended between
     /// ticks.
     next_lift: Option<f64>,
+    op: Option<OptimalPlanningState>,
     /// The joint targets of the previous tick, and whether this tick follows a switch.
     prev_q_t: Vec<f64>,
     prev_v_t: Vec<f64>,
@@ -254,6 +283,32 @@ impl RehabilitationController {
         if soles.len() != feet_frames.len() {
             return Err(setup(format!("{} soles for {} feet", soles.len(), feet_frames.len())));
         }
+        // Optimal Planning: a planner per distinct LIP of the walk's single-support steps (§4.1.1:
+        // each nominal step must be LIP-feasible over its nominal duration).
+        let op = if settings.synchronisation == Synchronisation::OptimalPlanning {
+            let margin = crate::optimal_planning::artifact_step::problem_cop_margin(art, "the artifact")
+                .map_err(|e| setup(e.to_string()))?;
+            let mut planners: Vec<FreeFinalTimePlanner> = Vec::new();
+            let mut scratch = pb.reference();
+            for (k, seg) in pb.segments().iter().enumerate() {
+                if art.domains[seg.domain].contacts.len() != 1 {
+                    continue;
+                }
+                let (step, _) = nominal_step_of_segment(pb, k, margin, 1.0, 50, &mut scratch).map_err(|e| {
+                    setup(format!("optimal planning: segment {k} ({}): {e}", art.domains[seg.domain].name))
+                })?;
+                if planners.iter().any(|p| same_lip(p.step(), &step)) {
+                    continue;
+                }
+                let ps = PlannerSettings { dt: passive.settings().dt, ..PlannerSettings::default() };
+                planners.push(FreeFinalTimePlanner::new(step, ps).map_err(|e| {
+                    setup(format!("optimal planning: segment {k} ({}): {e}", art.domains[seg.domain].name))
+                })?);
+            }
+            Some(OptimalPlanningState { planners, active: None, origin: [0.0; 2], margin, last_sigma_dot: 0.0 })
+        } else {
+            None
+        };
         let leg = leg_joints[0].len();
         if leg_joints.iter().any(|l| l.len() != leg) {
             return Err(setup(format!(
@@ -324,6 +379,7 @@ impl RehabilitationController {
             actuated_pos,
             patient_tau: vec![0.0; model.nv() - model.n_base()],
             next_lift: None,
+            op,
             prev_q_t: vec![0.0; model.nv() - model.n_base()],
             prev_v_t: vec![0.0; model.nv() - model.n_base()],
             touched_down: false,
@@ -437,7 +493,7 @@ impl RehabilitationController {
                 let single = pb.artifact().domains[seg.domain].contacts.len() == 1;
                 // A single support starts: lift-off (unless the clock is at its very end).
                 if single && self.clock < seg.start + seg.duration - 1e-9 && guard < 4 {
-                    self.lift_off(pb, k, t)?;
+                    self.lift_off(pb, k, t, m)?;
                     continue;
                 }
                 break;
@@ -447,6 +503,7 @@ impl RehabilitationController {
         if let Some(sp) = &mut self.split {
             let seg = pb.segments()[sp.segment];
             let elapsed = (t - sp.t_lift).max(0.0);
+            let op_active = self.op.as_ref().is_some_and(|o| o.active.is_some());
             let (t_l, rate, rate_dot, sigma_dot_u) = match (&self.patient, sp.profiled) {
                 (SimulatedPatient::Velocity(v), true) => {
                     let [eta, eta_dot, eta_ddot] = v.phase(elapsed);
@@ -473,7 +530,9 @@ impl RehabilitationController {
                     let t_now = self.path.time_at(sp.sigma);
                     let (_, sd) = self.path.arc_length(t_now);
                     let sdot = raw.clamp(0.0, self.settings.max_rate * sd);
-                    sp.sigma = (sp.sigma + sdot * dt).clamp(0.0, self.path.length());
+                    if !op_active {
+                        sp.sigma = (sp.sigma + sdot * dt).clamp(0.0, self.path.length());
+                    }
                     let t_l = self.path.time_at(sp.sigma);
                     let (_, sd) = self.path.arc_length(t_l);
                     let rate = if sd > 1e-9 { (sdot / sd).min(self.settings.max_rate) } else { 1.0 };
@@ -484,6 +543,30 @@ impl RehabilitationController {
                     (elapsed, 1.0, 0.0, sd)
                 }
             };
+            // Optimal Planning (Algorithm 1): the patient's σ̇ᵗ is the planner's target; the legs
+            // follow σ^opt.
+            let mut plan_out = None;
+            let (t_l, rate, rate_dot) = match self.op.as_mut() {
+                Some(op) if op.active.is_some() => {
+                    let planner = &mut op.planners[op.active.unwrap_or(0)];
+                    // The planner's path parameter is the step's nominal time (L = T_nom, σ̇ᵗ the
+                    // patient's rate ṫ): the target time (4.9) is then the remaining nominal time
+                    // at the patient's current relative pace, exact at the nominal pace
+                    // (docs/rehabilitation-controller.md: with the arc length the nominal patient
+                    // was retimed at every tick).
+                    let out = if planner.is_finished() { None } else { planner.tick(rate).ok() };
+                    let (t_opt, rate_opt) = match out {
+                        Some(o) => (o.sigma, o.sigma_dot),
+                        None => (sp.duration, 0.0),
+                    };
+                    plan_out = out;
+                    let rate_opt = rate_opt.clamp(0.0, self.settings.max_rate);
+                    let rate_dot = ((rate_opt - op.last_sigma_dot) / dt).clamp(-50.0, 50.0);
+                    op.last_sigma_dot = rate_opt;
+                    (t_opt, rate_opt, rate_dot)
+                }
+                _ => (t_l, rate, rate_dot),
+            };
             let t_l = t_l.min(sp.duration);
             let [sigma, sd, sdd] = self.path.arc_length_derivatives(t_l);
             sp.sigma = sigma;
@@ -491,11 +574,31 @@ impl RehabilitationController {
             let sigma_ddot = sdd * rate * rate + sd * rate_dot;
             self.clock = seg.start + t_l;
             // 2. Synchronisation → the support leg's references.
-            let info = match self.synchronisation {
-                Synchronisation::TimeRescaling => {
-                    self.tr.segment_reference_into(pb, sp.segment, t_l, rate, rate_dot, &mut self.reference)
+            // The kinematic references of every task by Time Rescaling at the time reached; with
+            // Optimal Planning the CoM, DCM and CoP references are the plan's (4.12).
+            let info = self.tr.segment_reference_into(pb, sp.segment, t_l, rate, rate_dot, &mut self.reference);
+            if let (Some(op), Some(o)) = (self.op.as_ref(), plan_out) {
+                let omega = op.planners[op.active.unwrap_or(0)].step().omega;
+                for a in 0..2 {
+                    let (c, cd) = (o.state.axis(a).pos, o.state.axis(a).vel);
+                    let p = o.cop[a];
+                    self.reference.com[a] = c + op.origin[a];
+                    self.reference.com_vel[a] = cd;
+                    self.reference.com_acc[a] = omega * omega * (c - p);
+                    self.reference.cop[a] = p + op.origin[a];
+                    self.reference.dcm[a] = c + cd / omega + op.origin[a];
                 }
-            };
+                if let Some(rec) = self.records.last_mut() {
+                    let target = o.target_time;
+                    if target.is_finite() && (o.optimal_time - target).abs() > 1e-6 {
+                        rec.op_retimed_ticks += 1;
+                        rec.op_max_time_change_s = rec.op_max_time_change_s.max((o.optimal_time - target).abs());
+                    }
+                    if o.source == PlanSource::PreviousPlan {
+                        rec.op_empty_set_ticks += 1;
+                    }
+                }
+            }
             // 3. Virtual Guides → the swing set-point and torques (3.8)–(3.12).
             let joints = &self.leg_joints[sp.foot];
             let n = joints.len();
@@ -599,15 +702,20 @@ impl RehabilitationController {
             // 4. SoT₂ → the support leg.
             self.passive.tick_with_swing(&self.reference, m, Some(&command))?;
             // Touch-down in schedule terms: the step's nominal time is reached.
-            if t_l >= sp.duration - 1e-12 {
+            if t_l >= sp.duration - 1e-12
+                || self.op.as_ref().is_some_and(|o| o.active.is_some_and(|i| o.planners[i].is_finished()))
+            {
                 if let Some(rec) = self.records.last_mut() {
                     rec.completed = true;
                 }
                 // The step ended at `t_lift + end` in real time (the profile's own end when it
                 // is known), somewhere in this tick: the next phase starts there.
-                let end = match (&self.patient, sp.profiled) {
-                    (SimulatedPatient::Velocity(v), true) => v.step_end(sp.duration).unwrap_or(elapsed),
-                    (SimulatedPatient::Torque(_), _) => elapsed,
+                let planned = self.op.as_ref().and_then(|o| o.active.map(|i| o.planners[i].elapsed()));
+                let end = match (&self.patient, sp.profiled, planned) {
+                    // Optimal Planning: the plan's own duration.
+                    (_, _, Some(e)) => e.min(elapsed + dt),
+                    (SimulatedPatient::Velocity(v), true, None) => v.step_end(sp.duration).unwrap_or(elapsed),
+                    (SimulatedPatient::Torque(_), _, None) => elapsed,
                     _ => sp.duration,
                 };
                 self.next_lift = Some(sp.t_lift + end);
@@ -617,6 +725,9 @@ impl RehabilitationController {
                 self.clock = seg.start + seg.duration + (t + dt - sp.t_lift - end).clamp(0.0, dt);
                 self.split = None;
                 self.pending_touch_down = true;
+                if let Some(op) = self.op.as_mut() {
+                    op.active = None;
+                }
             }
             return Ok(());
         }
@@ -632,7 +743,7 @@ impl RehabilitationController {
     /// Lift-off at real time `t` into single-support segment `k`: builds the step's path from
     /// the playback's swing trajectory, blended from the last swing targets (§3.2.3).
     /// Allocates nothing but the step's record.
-    fn lift_off(&mut self, pb: &Playback, k: usize, t: f64) -> Result<(), RehabilitationError> {
+    fn lift_off(&mut self, pb: &Playback, k: usize, t: f64, m: &Measured<'_>) -> Result<(), RehabilitationError> {
         let seg = pb.segments()[k];
         // A step that follows another one at once starts where that one ended.
         let t = match self.next_lift.take() {
@@ -678,11 +789,41 @@ impl RehabilitationController {
         path.build(duration, &mut sample, Some(blend))
             .map_err(|e| RehabilitationError::Step { step, message: e.to_string() })?;
         let profiled = self.patient.applies_to(step);
+        // Optimal Planning: the step's LIP problem from the estimator's CoM at lift-off (then
+        // propagated by the plan, Algorithm 1); from the nominal state if that is not feasible;
+        // Time Rescaling for the step if neither is.
+        let mut op_planned = false;
+        if let Some(op) = self.op.as_mut() {
+            op.active = None;
+            if let Ok((nominal, origin)) =
+                nominal_step_of_segment(pb, k, op.margin, pb.segments()[k].duration, 50, &mut self.scratch)
+            {
+                forward_kinematics_velocity(&self.model, &mut self.fk_data, m.q, m.v);
+                let c = center_of_mass(&self.model, &mut self.fk_data).0;
+                let cd = center_of_mass_velocity(&self.model, &mut self.fk_data).0;
+                let measured =
+                    LipState::new(AxisState::new(c[0] - origin[0], cd[0]), AxisState::new(c[1] - origin[1], cd[1]));
+                if let Some(i) = op.planners.iter().position(|p| same_lip(p.step(), &nominal)) {
+                    let own = *op.planners[i].step();
+                    let step = NominalStep { omega: own.omega, polygon: own.polygon, ..nominal };
+                    let planner = &mut op.planners[i];
+                    let r1 = planner.restart(NominalStep { initial: measured, ..step });
+                    let r2 = if r1.is_err() { planner.restart(step) } else { Ok(()) };
+                    if r1.is_ok() || r2.is_ok() {
+                        op.active = Some(i);
+                        op.origin = origin;
+                        op.last_sigma_dot = 1.0;
+                        op_planned = true;
+                    }
+                }
+            }
+        }
         self.records.push(StepRecord {
             step,
             start_s: t,
             nominal_duration_s: duration,
             length: self.path.length(),
+            op_planned,
             ..StepRecord::default()
         });
         self.split = Some(Split {
@@ -697,6 +838,16 @@ impl RehabilitationController {
         });
         Ok(())
     }
+}
+
+/// Whether two steps have the same LIP (ω and support polygon, within rounding).
+fn same_lip(a: &NominalStep, b: &NominalStep) -> bool {
+    let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * (1.0 + x.abs());
+    close(a.omega, b.omega)
+        && close(a.polygon.x.lo, b.polygon.x.lo)
+        && close(a.polygon.x.hi, b.polygon.x.hi)
+        && close(a.polygon.y.lo, b.polygon.y.lo)
+        && close(a.polygon.y.hi, b.polygon.y.hi)
 }
 
 /// Distance of the reference CoP outside the support foot's sole rectangle (yawed), at the

@@ -16,10 +16,14 @@ fn root() -> PathBuf {
 }
 
 fn run(gait: &str, patient: &str) -> Result<PlaySummary, String> {
+    run_with(ControllerKind::Tr, gait, patient)
+}
+
+fn run_with(kind: ControllerKind, gait: &str, patient: &str) -> Result<PlaySummary, String> {
     let art = read_artifact(&root().join(format!("generated/{gait}.bin")), None).unwrap();
     let model = exo_model::parse_urdf(&art.model_urdf, gait, BaseKind::Floating).unwrap();
     let patient = SimulatedPatient::from_toml_str(patient, "test patient")?;
-    let settings = PlaySettings { kind: ControllerKind::Tr, patient, ..PlaySettings::default() };
+    let settings = PlaySettings { kind, patient, ..PlaySettings::default() };
     play(art, gait, &model, &settings).map_err(|e| e.to_string())
 }
 
@@ -157,40 +161,40 @@ fn patient_and_controller_errors_are_clear() {
 #[test]
 fn a_tick_allocates_nothing_lift_offs_included() {
     // Open loop (the measured state is the controller's own reference), over a whole walk with a
-    // slow-down: every lift-off builds its path into storage allocated at start-up.
+    // slow-down, with either strategy: every lift-off builds its path (and with Optimal Planning
+    // restarts its planner) in storage allocated at start-up.
     use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings};
-    use exo_run::rehabilitation_controller::{RehabilitationController, RehabilitationSettings};
-    let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
-    let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot", BaseKind::Floating).unwrap();
-    let feet = exo_run::play::feet_of(&art, "flatfoot").unwrap();
-    let pb = Playback::new(art, 10.0, "flatfoot").unwrap();
-    let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
-    let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();
-    let patient =
-        SimulatedPatient::from_toml_str("[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\n", "x").unwrap();
-    let soles = feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect();
-    let mut rh =
-        RehabilitationController::new(&model, None, &pb, passive, patient, soles, RehabilitationSettings::default())
-            .unwrap();
-    let mut r = pb.reference();
-    pb.sample_into(0.0, &mut r);
-    let (mut q, mut v) = (r.q.clone(), r.v.clone());
-    let mut cop = r.cop;
-    rh.tick(&pb, 0.0, &Measured { q: &q, v: &v, cop }).unwrap();
-    let before = common::allocations();
-    let mut lift_offs = 0;
-    let mut was_split = false;
-    for i in 1..6000 {
-        q.copy_from_slice(&rh.reference().q);
-        v.copy_from_slice(&rh.reference().v);
-        cop = rh.reference().cop;
-        rh.tick(&pb, i as f64 * 1e-3, &Measured { q: &q, v: &v, cop }).unwrap();
-        let split = rh.state().split;
-        lift_offs += usize::from(split && !was_split);
-        was_split = split;
+    use exo_run::rehabilitation_controller::{RehabilitationController, RehabilitationSettings, Synchronisation};
+    for synchronisation in [Synchronisation::TimeRescaling, Synchronisation::OptimalPlanning] {
+        let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+        let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot", BaseKind::Floating).unwrap();
+        let feet = exo_run::play::feet_of(&art, "flatfoot").unwrap();
+        let pb = Playback::new(art, 10.0, "flatfoot").unwrap();
+        let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+        let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();
+        let patient =
+            SimulatedPatient::from_toml_str("[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\n", "x").unwrap();
+        let soles = feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect();
+        let settings = RehabilitationSettings { synchronisation, ..RehabilitationSettings::default() };
+        let mut rh = RehabilitationController::new(&model, None, &pb, passive, patient, soles, settings).unwrap();
+        let mut r = pb.reference();
+        pb.sample_into(0.0, &mut r);
+        let (mut q, mut v) = (r.q.clone(), r.v.clone());
+        let mut cop = r.cop;
+        rh.tick(&pb, 0.0, &Measured { q: &q, v: &v, cop }).unwrap();
+        let before = common::allocations();
+        for i in 1..6000 {
+            q.copy_from_slice(&rh.reference().q);
+            v.copy_from_slice(&rh.reference().v);
+            cop = rh.reference().cop;
+            rh.tick(&pb, i as f64 * 1e-3, &Measured { q: &q, v: &v, cop }).unwrap();
+        }
+        assert_eq!(common::allocations() - before, 0, "{synchronisation:?}");
+        assert!(rh.steps().len() >= 4, "{synchronisation:?}: {} steps", rh.steps().len());
+        if synchronisation == Synchronisation::OptimalPlanning {
+            assert!(rh.steps().iter().all(|s| s.op_planned), "{:?}", rh.steps());
+        }
     }
-    assert_eq!(common::allocations() - before, 0);
-    assert!(lift_offs >= 1 && rh.steps().len() >= 4, "{lift_offs} lift-offs, {} steps", rh.steps().len());
 }
 
 #[test]
@@ -234,4 +238,24 @@ fn gravity_compensation_holds_a_swing_leg_still_in_the_plant() {
     eprintln!("gravity compensation: held {held:.2e} rad, free {free:.3} rad over 1 s");
     assert!(held < 1e-3, "the compensated legs moved {held} rad in 1 s");
     assert!(free > 0.1, "the uncompensated legs moved only {free} rad");
+}
+
+#[test]
+fn optimal_planning_plans_every_step_with_its_cop_in_the_polygon() {
+    // Thesis Fig. 4.1 in the loop, nominal patient, flat-foot gait: every single support is
+    // planned from the estimator's state at lift-off, the plan's CoP p^OP never leaves the sole,
+    // σ^opt reaches L_max when the plan ends, and the steps keep close to their nominal timing.
+    let s = run_with(ControllerKind::Op, "flatfoot", "").unwrap();
+    assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{s:?}");
+    assert_eq!(s.controller, "op");
+    let done: Vec<_> = s.per_step.iter().filter(|x| x.completed).collect();
+    assert!(done.len() >= 8);
+    for st in &done {
+        assert!(st.op_planned, "{st:?}");
+        assert_eq!(st.reference_cop_excursion_m, 0.0, "{st:?}");
+        assert!((st.sigma_end - st.length).abs() < 1e-9, "{st:?}");
+        assert!((st.duration_s / st.nominal_duration_s - 1.0).abs() < 0.2, "{st:?}");
+    }
+    // The planner does retime: the measured state at lift-off is not the nominal one.
+    assert!(done.iter().any(|x| x.op_retimed_ticks > 0));
 }

@@ -290,3 +290,71 @@ pub fn load_artifact_step(path: &Path, settings: &PlannerSettings) -> Result<Art
     }
     Ok(extracted)
 }
+
+/// The planner's step for single-support segment `k` of a walk (any single-support domain,
+/// mirrored and moved as the segment is), as [`nominal_step_from_artifact`] reads the cyclic
+/// one: the support-foot frame at the centre of the segment's support polygon (world axes), the
+/// polygon shrunk by the problem's `[contact] cop_margin` (`margin`), `ω` from the mean CoM
+/// height over the segment (`samples` instants, trapezoidal rule), `χ⁰`, `χᶠ` the CoM x-y and
+/// its velocity at the segment's ends, `T_nom` its duration, `L_max = path_length`.
+/// Returns the step and the frame's world x-y origin. `scratch` is a reference of the walk
+/// ([`crate::playback::Playback::reference`]); nothing is allocated.
+pub fn nominal_step_of_segment(
+    pb: &crate::playback::Playback,
+    k: usize,
+    margin: [f64; 2],
+    path_length: f64,
+    samples: usize,
+    scratch: &mut crate::playback::Reference,
+) -> Result<(NominalStep, [f64; 2]), PlanningError> {
+    let seg = pb.segments()[k];
+    let poly = &pb.artifact().domains[seg.domain].support_polygon;
+    if poly.len() < 3 {
+        return Err(PlanningError::InvalidInput("the segment's support polygon is not a rectangle"));
+    }
+    // The segment's polygon, mirrored and moved (as Playback::support_polygon, without allocating).
+    let map = |p: [f64; 2]| [p[0] + seg.x_offset, if seg.mirrored { -p[1] } else { p[1] }];
+    let lo = [0, 1].map(|a| poly.iter().map(|&p| map(p)[a]).fold(f64::INFINITY, f64::min));
+    let hi = [0, 1].map(|a| poly.iter().map(|&p| map(p)[a]).fold(f64::NEG_INFINITY, f64::max));
+    let origin = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    let polygon = SupportPolygon {
+        x: Interval::new(lo[0] - origin[0] + margin[0], hi[0] - origin[0] - margin[0])?,
+        y: Interval::new(lo[1] - origin[1] + margin[1], hi[1] - origin[1] - margin[1])?,
+    };
+    let n = samples.max(2);
+    let mut integral = 0.0;
+    let mut prev = None;
+    for i in 0..=n {
+        let t = seg.duration * i as f64 / n as f64;
+        pb.sample_segment_into(k, t, scratch);
+        if let Some(z) = prev {
+            integral += 0.5 * (z + scratch.com[2]) * seg.duration / n as f64;
+        }
+        prev = Some(scratch.com[2]);
+    }
+    let omega = natural_frequency(integral / seg.duration)
+        .ok_or(PlanningError::InvalidInput("the mean CoM height is not positive"))?;
+    let mut state = |t: f64| {
+        pb.sample_segment_into(k, t, scratch);
+        LipState::new(
+            AxisState::new(scratch.com[0] - origin[0], scratch.com_vel[0]),
+            AxisState::new(scratch.com[1] - origin[1], scratch.com_vel[1]),
+        )
+    };
+    let step = NominalStep {
+        omega,
+        polygon,
+        initial: state(0.0),
+        terminal: state(seg.duration),
+        duration: seg.duration,
+        path_length,
+    };
+    step.validate()?;
+    Ok((step, origin))
+}
+
+/// `[contact] cop_margin` of the artifact's embedded problem, `[0, 0]` without it; `path` names
+/// the artifact in errors.
+pub fn problem_cop_margin(artifact: &Artifact, path: &str) -> Result<[f64; 2], ArtifactStepError> {
+    Ok(cop_margin(artifact, path)?.unwrap_or([0.0; 2]))
+}

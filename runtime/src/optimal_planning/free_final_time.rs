@@ -278,6 +278,28 @@ impl FreeFinalTimePlanner {
         })
     }
 
+    /// Starts a new step on the same LIP (`ω` and support polygon equal to those this planner
+    /// was built for, else [`PlanningError::InvalidInput`]): the start-of-step check of §4.1.1
+    /// from `step`'s boundary states, then σ = 0, χ⁰ = `step.initial`. Allocates nothing. On
+    /// error the planner keeps its previous step.
+    pub fn restart(&mut self, step: NominalStep) -> Result<(), PlanningError> {
+        step.validate()?;
+        if step.omega != self.step.omega || step.polygon != self.step.polygon {
+            return Err(PlanningError::InvalidInput("restart needs the same omega and support polygon"));
+        }
+        let mut plan = Plan::empty();
+        match self.solver.solve(&step.boundary(), step.duration, &mut plan) {
+            FixedTimeOutcome::Solved => {}
+            _ => return Err(PlanningError::NominalStepInfeasible { duration: step.duration }),
+        }
+        self.step = step;
+        self.plan = plan;
+        self.state = step.initial;
+        self.sigma = 0.0;
+        self.elapsed = 0.0;
+        Ok(())
+    }
+
     /// Settings in use.
     pub fn settings(&self) -> &PlannerSettings {
         &self.settings

@@ -116,15 +116,18 @@ pub fn write_step_plot(step: &StepSeries, dir: &Path) -> Result<PathBuf, PlotErr
     let idx = decimated(step.time.len());
     let pick = |v: &[f64]| -> Vec<(f64, f64)> { idx.iter().map(|&i| (step.time[i], v[i])).collect() };
     let panel = Panel {
-        title: format!("step {}: p_y^TR against the support polygon, CoM reference and measured (y)", step.step),
+        title: format!(
+            "step {}: CoP reference p_y against the support polygon, CoM reference and measured (y)",
+            step.step
+        ),
         x_label: "t (s)".into(),
         y_label: "y (m)".into(),
         y_range: None,
         series: vec![
             Series::HLine { label: "support polygon".into(), y: step.polygon_y.0, color: colors::BLACK },
             Series::HLine { label: String::new(), y: step.polygon_y.1, color: colors::BLACK },
-            line("reference CoP p_y^TR".into(), pick(&step.reference_cop_y), colors::ORANGE, true),
-            line("reference CoM c_y^TR".into(), pick(&step.reference_com_y), colors::BLUE, true),
+            line("reference CoP p_y (p^TR, or p^OP)".into(), pick(&step.reference_cop_y), colors::ORANGE, true),
+            line("reference CoM c_y (c^TR, or c^opt)".into(), pick(&step.reference_com_y), colors::BLUE, true),
             line("measured CoM c_y".into(), pick(&step.measured_com_y), colors::RED, false),
         ],
     };
