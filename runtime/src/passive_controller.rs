@@ -67,6 +67,15 @@ pub struct PassiveSettings {
     /// which winds up when the PD saturates: the robot then falls within
     /// 2 s on the flat-foot gait; 5 ms walks it, see docs/passive-controller.md).
     pub target_leak: f64,
+    /// Time constant [s] with which the joint offsets of the CoM correction return to the
+    /// reference. The correction is the joint motion that (2.18)–(2.19) ask for beyond the
+    /// reference CoM acceleration (the stack solved a second time with c̈* instead of c̈^d: the
+    /// difference, in the null space of the feet tasks), integrated twice into the targets as in
+    /// thesis §2.3 but leaking at this slower rate instead of `target_leak`: it is what gives the
+    /// DCM feedback its authority (docs/passive-controller.md). 50 ms: at 0.3 s it winds up and
+    /// the flat-foot walk drifts 23 cm; at 30 ms the foot-rolling gait tracks best (1.2 cm) but
+    /// pushes are absorbed as well.
+    pub com_correction_leak: f64,
 }
 
 impl Default for PassiveSettings {
@@ -91,6 +100,7 @@ impl Default for PassiveSettings {
             pd_kd: 50.0,
             feedforward: true,
             target_leak: 0.005,
+            com_correction_leak: 0.05,
         }
     }
 }
@@ -132,6 +142,7 @@ impl PassiveSettings {
             ("pd_kp", self.pd_kp),
             ("pd_kd", self.pd_kd),
             ("target_leak", self.target_leak),
+            ("com_correction_leak", self.com_correction_leak),
         ];
         for (k, v) in named {
             if !(v.is_finite() && v >= 0.0) {
@@ -143,6 +154,7 @@ impl PassiveSettings {
             ("max_joint_acceleration", self.max_joint_acceleration),
             ("bound_horizon", self.bound_horizon),
             ("dcm_velocity_cutoff", self.dcm_velocity_cutoff),
+            ("com_correction_leak", self.com_correction_leak),
         ] {
             if v <= 0.0 {
                 return Err(format!("{k} = {v} must be positive"));
@@ -296,6 +308,11 @@ pub struct PassiveController {
     /// Integrated deviation of the joint targets from the nominal joints.
     dev_q: Vec<f64>,
     dev_v: Vec<f64>,
+    b1_nom: Vec<f64>,
+    zero_rhs: Vec<f64>,
+    com_qdd: Vec<f64>,
+    com_dev_q: Vec<f64>,
+    com_dev_v: Vec<f64>,
     started: bool,
     out: PassiveOutput,
     /// Nominal feet poses, velocities, accelerations; back orientation.
@@ -363,6 +380,11 @@ impl PassiveController {
             },
             dev_q: vec![0.0; nu],
             dev_v: vec![0.0; nu],
+            b1_nom: vec![0.0; 2],
+            zero_rhs: vec![0.0; 6 * feet.len() + nv],
+            com_qdd: vec![0.0; nv],
+            com_dev_q: vec![0.0; nu],
+            com_dev_v: vec![0.0; nu],
             started: false,
             out: PassiveOutput {
                 tau: vec![0.0; nu],
@@ -621,6 +643,26 @@ impl PassiveController {
         if !self.out.qdd.iter().all(|x| x.is_finite()) {
             return Err(PassiveError::Solver(status));
         }
+        {
+            // The joint motion of the CoM correction (2.18)–(2.19) beyond the reference c̈*: the
+            // least-norm Δq̈ with `J_feet Δq̈ = 0` and `J_c Δq̈ = c̈^d − c̈*` (the same Jacobians,
+            // a two-level stack without bounds) (`com_correction_leak`).
+            for (b, (d, a)) in self.b1_nom.iter_mut().zip(cdd_d.iter().zip(&r.com_acc)) {
+                *b = d - a;
+            }
+            self.zero_rhs[..rows0].fill(0.0);
+            let levels_corr = [
+                Level::equalities(&self.a[0][..rows0 * nv], &self.zero_rhs[..rows0]),
+                Level::equalities(&self.a[1], &self.b1_nom),
+            ];
+            let problem = StackProblem { n: nv, hard: HardConstraints::default(), levels: &levels_corr };
+            let st = self.solver.solve(&problem);
+            if matches!(st, SotStatus::Solved | SotStatus::ProximalLimit) {
+                self.com_qdd.copy_from_slice(self.solver.solution());
+            } else {
+                self.com_qdd.fill(0.0);
+            }
+        }
         let qdd = &self.out.qdd;
         for (l, (a, b)) in self.a.iter().zip(&self.b).enumerate() {
             let rows = if l == 0 { rows0 } else { b.len() };
@@ -647,6 +689,13 @@ impl PassiveController {
             self.dev_q[k] = keep * self.dev_q[k] + self.dev_v[k] * s.dt;
             self.out.q_target[k] = r.q[j] + self.dev_q[k];
             self.out.v_target[k] = r.v[j] + self.dev_v[k];
+            {
+                let leak = s.dt / s.com_correction_leak.max(s.dt);
+                self.com_dev_v[k] += self.com_qdd[j] * s.dt - leak * self.com_dev_v[k];
+                self.com_dev_q[k] += self.com_dev_v[k] * s.dt - leak * self.com_dev_q[k];
+                self.out.q_target[k] += self.com_dev_q[k];
+                self.out.v_target[k] += self.com_dev_v[k];
+            }
             let joint = &self.model.joints[self.joint_of[j]];
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
             let tau = match swing.and_then(|sw| sw.joints.iter().position(|&x| x == j).map(|i| sw.tau[i])) {

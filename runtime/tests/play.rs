@@ -249,3 +249,39 @@ fn play_tr_with_a_patient_file_reports_each_step() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("exo-bad-patient.toml") && err.contains("t_eta"), "{err}");
 }
+
+#[test]
+fn the_dcm_feedback_has_authority_under_a_push_and_a_mass_error() {
+    // Issue "a stabiliser that stabilises": with (2.18)–(2.19) on, a 200 N / 0.1 s push at 4.6 s
+    // is absorbed; with the DCM feedback and the admittance off (gains 0: the CoM correction is
+    // then zero) the same push makes the flat-foot walk fall. Under a 30 % lighter patient the
+    // feedback keeps the CoM measurably closer to its reference.
+    use exo_run::passive_controller::PassiveSettings;
+    use exo_run::plant::PlantPerturbations;
+    use exo_run::play::{PlaySettings, play, read_artifact};
+    let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot.bin", exo_model::BaseKind::Floating).unwrap();
+    let off = PassiveSettings { dcm_kp: [0.0; 2], admittance: [0.0; 2], ..PassiveSettings::default() };
+    let run = |controller: &PassiveSettings, perturbation: &str| {
+        let settings = PlaySettings {
+            controller: controller.clone(),
+            perturbations: PlantPerturbations::from_toml_str(perturbation, "test").unwrap(),
+            ..PlaySettings::default()
+        };
+        play(art.clone(), "flatfoot.bin", &model, &settings).unwrap()
+    };
+    let push = "[[push]]\nforce = [0.0, 200.0, 0.0]\nbody = \"back\"\nstart = 4.6\nduration = 0.1\n";
+    let on = run(&PassiveSettings::default(), push);
+    assert!(!on.fell && on.stopped.is_none(), "{on:?}");
+    let without = run(&off, push);
+    assert!(without.fell, "without the DCM feedback the push should topple the walk: {without:?}");
+    let light = "[patient]\nmass_scale = 0.7\n";
+    let (on, without) = (run(&PassiveSettings::default(), light), run(&off, light));
+    assert!(!on.fell && !without.fell);
+    assert!(
+        on.max_com_error_m < 0.8 * without.max_com_error_m,
+        "{} vs {}",
+        on.max_com_error_m,
+        without.max_com_error_m
+    );
+}
