@@ -259,3 +259,20 @@ fn optimal_planning_plans_every_step_with_its_cop_in_the_polygon() {
     // The planner does retime: the measured state at lift-off is not the nominal one.
     assert!(done.iter().any(|x| x.op_retimed_ticks > 0));
 }
+
+#[test]
+fn optimal_planning_walks_the_thesis_slow_down_with_a_feasible_cop() {
+    // Thesis Figs 3.19/4.2's profile on the flat-foot gait: with OP the walk completes 10 s and
+    // p^OP stays in the support polygon at every tick; the planner follows the slow-down and
+    // the steps last longer than nominal.
+    let slow = "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsmoothing = 0.05\n";
+    let s = run_with(ControllerKind::Op, "flatfoot", slow).unwrap();
+    assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{s:?}");
+    let done: Vec<_> = s.per_step.iter().filter(|x| x.completed).collect();
+    assert!(done.len() >= 5, "{} steps", done.len());
+    for st in &done {
+        assert!(st.op_planned && st.reference_cop_excursion_m == 0.0, "{st:?}");
+        assert!(st.duration_s > st.nominal_duration_s + 0.2, "{st:?}");
+        assert!(st.rate_min < 0.7, "{st:?}");
+    }
+}
