@@ -149,6 +149,11 @@ pub struct PlaySummary {
     pub tick_times_us: Vec<f64>,
 }
 
+/// `[contact] cop_margin` of the artifact's problem, `[0, 0]` when absent or unreadable.
+fn exo_run_cop_margin(artifact: &Artifact) -> [f64; 2] {
+    crate::optimal_planning::artifact_step::problem_cop_margin(artifact, "").unwrap_or([0.0; 2])
+}
+
 /// The controller of a run: the passive one, or the split-leg one that owns it.
 enum Controller {
     Passive(Box<PassiveController>),
@@ -397,7 +402,13 @@ pub fn play(
                 let poly = &polygons[r.segment];
                 let lo = poly.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
                 let hi = poly.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
-                step_series.push(StepSeries { step: k, polygon_y: (lo, hi), ..StepSeries::default() });
+                let m = exo_run_cop_margin(pb.artifact());
+                step_series.push(StepSeries {
+                    step: k,
+                    polygon_y: (lo, hi),
+                    cop_box_y: (lo + m[1], hi - m[1]),
+                    ..StepSeries::default()
+                });
             }
             let st = step_series.last_mut().expect("just pushed");
             st.time.push(t);
@@ -523,8 +534,8 @@ pub fn play(
             let worst = c
                 .steps()
                 .iter()
-                .max_by(|a, b| a.reference_cop_excursion_m.total_cmp(&b.reference_cop_excursion_m))
-                .filter(|x| x.reference_cop_excursion_m > 0.0)
+                .max_by(|a, b| a.reference_cop_box_excursion_m.total_cmp(&b.reference_cop_box_excursion_m))
+                .filter(|x| x.reference_cop_box_excursion_m > 0.0)
                 .map_or(1.min(step_series.len().saturating_sub(1)), |x| x.step);
             if let Some(st) = step_series.iter().find(|x| x.step == worst).or(step_series.first()) {
                 write_step_plot(st, dir).map_err(|e| setup(format!("{}: {e}", dir.display())))?;

@@ -120,8 +120,11 @@ pub struct StepRecord {
     pub rate_max: f64,
     /// Ticks where the rescaled motion needed the ground to pull.
     pub pulls_on_ground_ticks: usize,
-    /// Largest distance of the reference CoP p^TR outside the support foot's sole [m].
+    /// Largest distance of the reference CoP (p^TR, or p^OP) outside the support foot's sole
+    /// [m], and outside the CoP box the gait was planned in (the sole shrunk by the problem's
+    /// `[contact] cop_margin`: the support polygon of Optimal Planning (4.14)) [m].
     pub reference_cop_excursion_m: f64,
+    pub reference_cop_box_excursion_m: f64,
     /// Largest distance of the measured CoP (ground truth) outside the support polygon [m]
     /// (filled by `play`).
     pub cop_excursion_m: f64,
@@ -198,6 +201,8 @@ pub struct RehabilitationController {
     leg_joints: Vec<Vec<usize>>,
     /// Sole half-lengths and half-widths, for the reference CoP's excursion.
     soles: Vec<[f64; 2]>,
+    /// `[contact] cop_margin` of the artifact's problem (0 without it).
+    cop_margin: [f64; 2],
     feet_frames: Vec<FrameId>,
     model: Model,
     fk_data: Data<f64>,
@@ -309,6 +314,8 @@ impl RehabilitationController {
         } else {
             None
         };
+        let cop_margin = crate::optimal_planning::artifact_step::problem_cop_margin(art, "the artifact")
+            .map_err(|e| setup(e.to_string()))?;
         let leg = leg_joints[0].len();
         if leg_joints.iter().any(|l| l.len() != leg) {
             return Err(setup(format!(
@@ -348,6 +355,7 @@ impl RehabilitationController {
             gc_model,
             leg_joints,
             soles,
+            cop_margin,
             feet_frames,
             model: model.clone(),
             fk_data: Data::new(model),
@@ -667,6 +675,10 @@ impl RehabilitationController {
                 self.feet_frames[support],
                 self.soles[support],
             );
+            let [hl, hw] = self.soles[support];
+            let cop_box = [(hl - self.cop_margin[0]).max(0.0), (hw - self.cop_margin[1]).max(0.0)];
+            let box_excursion =
+                sole_excursion(&self.model, &mut self.fk_data, &self.reference, self.feet_frames[support], cop_box);
             if let Some(rec) = self.records.last_mut() {
                 rec.duration_s = elapsed;
                 rec.sigma_end = sigma;
@@ -675,6 +687,7 @@ impl RehabilitationController {
                 rec.rate_max = r.2;
                 rec.pulls_on_ground_ticks += usize::from(info.pulls_on_ground);
                 rec.reference_cop_excursion_m = rec.reference_cop_excursion_m.max(excursion);
+                rec.reference_cop_box_excursion_m = rec.reference_cop_box_excursion_m.max(box_excursion);
             }
             self.state = ScheduleState {
                 split: true,

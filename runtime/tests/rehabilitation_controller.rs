@@ -114,6 +114,11 @@ fn a_slow_down_lengthens_every_step_by_its_phase_deficit() {
     for st in done {
         assert!((st.duration_s - st.nominal_duration_s - 0.4 * 0.9).abs() < 2e-3, "{st:?}");
         assert!((st.rate_min - 0.6).abs() < 1e-3 && (st.rate_max - 1.0).abs() < 1e-3, "{st:?}");
+        // Thesis Fig. 3.19: p_y^TR leaves the polygon the gait was planned in (the CoP box),
+        // after the first (start) step; not the sole.
+        if st.step >= 1 {
+            assert!(st.reference_cop_box_excursion_m > 1e-3, "{st:?}");
+        }
     }
     // Only the listed steps change.
     let s = run("flatfoot", "[velocity]\neta_bar = 0.6\nt_eta = 0.2\ndelta_tau = 0.9\nsteps = [2]\n").unwrap();
@@ -271,7 +276,9 @@ fn optimal_planning_walks_the_thesis_slow_down_with_a_feasible_cop() {
     let done: Vec<_> = s.per_step.iter().filter(|x| x.completed).collect();
     assert!(done.len() >= 5, "{} steps", done.len());
     for st in &done {
-        assert!(st.op_planned && st.reference_cop_excursion_m == 0.0, "{st:?}");
+        // (Within 0.1 mm: the box is placed by the reference sole pose, the plan by the
+        // artifact's polygon.)
+        assert!(st.op_planned && st.reference_cop_box_excursion_m < 1e-4, "{st:?}");
         assert!(st.duration_s > st.nominal_duration_s + 0.2, "{st:?}");
         assert!(st.rate_min < 0.7, "{st:?}");
     }

@@ -99,8 +99,10 @@ pub struct StepSeries {
     pub reference_cop_y: Vec<f64>,
     pub reference_com_y: Vec<f64>,
     pub measured_com_y: Vec<f64>,
-    /// The support polygon's y extent during the step.
+    /// The support polygon's y extent during the step, and the CoP box's (the polygon shrunk by
+    /// the problem's `cop_margin`: the one the gait was planned in and Optimal Planning keeps).
     pub polygon_y: (f64, f64),
+    pub cop_box_y: (f64, f64),
 }
 
 /// The file written by [`write_step_plot`].
@@ -126,6 +128,8 @@ pub fn write_step_plot(step: &StepSeries, dir: &Path) -> Result<PathBuf, PlotErr
         series: vec![
             Series::HLine { label: "support polygon".into(), y: step.polygon_y.0, color: colors::BLACK },
             Series::HLine { label: String::new(), y: step.polygon_y.1, color: colors::BLACK },
+            Series::HLine { label: "CoP box (planning polygon)".into(), y: step.cop_box_y.0, color: colors::GREY },
+            Series::HLine { label: String::new(), y: step.cop_box_y.1, color: colors::GREY },
             line("reference CoP p_y (p^TR, or p^OP)".into(), pick(&step.reference_cop_y), colors::ORANGE, true),
             line("reference CoM c_y (c^TR, or c^opt)".into(), pick(&step.reference_com_y), colors::BLUE, true),
             line("measured CoM c_y".into(), pick(&step.measured_com_y), colors::RED, false),
