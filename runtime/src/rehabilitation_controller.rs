@@ -668,17 +668,16 @@ impl RehabilitationController {
                 *r = (r.0.min(rate_now), r.1 + rate_now, r.2.max(rate_now), r.3 + 1);
             }
             let support = self.reference.contacts[0];
-            let excursion = sole_excursion(
+            // The reference CoP against the support sole and the CoP box (one kinematic pass).
+            let [hl, hw] = self.soles[support];
+            let cop_box = [(hl - self.cop_margin[0]).max(0.0), (hw - self.cop_margin[1]).max(0.0)];
+            let [excursion, box_excursion] = sole_excursions(
                 &self.model,
                 &mut self.fk_data,
                 &self.reference,
                 self.feet_frames[support],
-                self.soles[support],
+                [self.soles[support], cop_box],
             );
-            let [hl, hw] = self.soles[support];
-            let cop_box = [(hl - self.cop_margin[0]).max(0.0), (hw - self.cop_margin[1]).max(0.0)];
-            let box_excursion =
-                sole_excursion(&self.model, &mut self.fk_data, &self.reference, self.feet_frames[support], cop_box);
             if let Some(rec) = self.records.last_mut() {
                 rec.duration_s = elapsed;
                 rec.sigma_end = sigma;
@@ -863,9 +862,15 @@ fn same_lip(a: &NominalStep, b: &NominalStep) -> bool {
         && close(a.polygon.y.hi, b.polygon.y.hi)
 }
 
-/// Distance of the reference CoP outside the support foot's sole rectangle (yawed), at the
-/// reference configuration.
-fn sole_excursion(model: &Model, data: &mut Data<f64>, r: &Reference, frame: FrameId, sole: [f64; 2]) -> f64 {
+/// Distances of the reference CoP outside two rectangles centred on the support foot's sole
+/// frame (yawed with it; half-length, half-width), at the reference configuration.
+fn sole_excursions(
+    model: &Model,
+    data: &mut Data<f64>,
+    r: &Reference,
+    frame: FrameId,
+    boxes: [[f64; 2]; 2],
+) -> [f64; 2] {
     forward_kinematics(model, data, &r.q);
     let x = exo_model::frame_placement(model, data, frame);
     let d = [r.cop[0] - x.trans.0[0], r.cop[1] - x.trans.0[1]];
@@ -873,9 +878,7 @@ fn sole_excursion(model: &Model, data: &mut Data<f64>, r: &Reference, frame: Fra
     let n = (c * c + s * s).sqrt().max(1e-9);
     let (c, s) = (c / n, s / n);
     let local = [c * d[0] + s * d[1], -s * d[0] + c * d[1]];
-    let ex = (local[0].abs() - sole[0]).max(0.0);
-    let ey = (local[1].abs() - sole[1]).max(0.0);
-    ex.hypot(ey)
+    boxes.map(|b| ((local[0].abs() - b[0]).max(0.0)).hypot((local[1].abs() - b[1]).max(0.0)))
 }
 
 /// Thesis (3.9)–(3.11) literally: `τ_GC = H^sw (H_M [I − J_M] Hᵀ)⁺ H_M [I − J_M] C_R(q, 0)`,
