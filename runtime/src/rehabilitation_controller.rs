@@ -324,12 +324,14 @@ impl RehabilitationController {
             )));
         }
         // A velocity profile must fit every step it applies to (thesis Fig. 4.7 footnote).
-        if let SimulatedPatient::Velocity(v) = &patient {
+        if patient.phase(0.0).is_some() {
             let mut step = 0;
             for seg in pb.segments() {
                 if art.domains[seg.domain].contacts.len() == 1 {
-                    if patient.applies_to(step) {
-                        v.step_end(seg.duration).map_err(|e| setup(format!("patient: step {step}: {e}")))?;
+                    if patient.applies_to(step)
+                        && let Some(Err(e)) = patient.step_end(seg.duration)
+                    {
+                        return Err(setup(format!("patient: step {step}: {e}")));
                     }
                     step += 1;
                 }
@@ -513,8 +515,8 @@ impl RehabilitationController {
             let elapsed = (t - sp.t_lift).max(0.0);
             let op_active = self.op.as_ref().is_some_and(|o| o.active.is_some());
             let (t_l, rate, rate_dot, sigma_dot_u) = match (&self.patient, sp.profiled) {
-                (SimulatedPatient::Velocity(v), true) => {
-                    let [eta, eta_dot, eta_ddot] = v.phase(elapsed);
+                (p, true) if p.phase(elapsed).is_some() => {
+                    let [eta, eta_dot, eta_ddot] = p.phase(elapsed).unwrap_or([elapsed, 1.0, 0.0]);
                     let (_, sd) = self.path.arc_length(eta);
                     (eta, eta_dot, eta_ddot, sd * eta_dot)
                 }
@@ -726,7 +728,9 @@ impl RehabilitationController {
                 let end = match (&self.patient, sp.profiled, planned) {
                     // Optimal Planning: the plan's own duration.
                     (_, _, Some(e)) => e.min(elapsed + dt),
-                    (SimulatedPatient::Velocity(v), true, None) => v.step_end(sp.duration).unwrap_or(elapsed),
+                    (p, true, None) if p.phase(0.0).is_some() => {
+                        p.step_end(sp.duration).and_then(Result::ok).unwrap_or(elapsed)
+                    }
                     (SimulatedPatient::Torque(_), _, None) => elapsed,
                     _ => sp.duration,
                 };

@@ -33,7 +33,46 @@ pub enum SimulatedPatient {
     #[default]
     Nominal,
     Velocity(VelocityProfile),
+    /// A phase velocity oscillating about the nominal one (thesis Fig. 4.6's ±50 % target).
+    Oscillation(OscillationProfile),
     Torque(TorqueProfile),
+}
+
+/// `η̇ᵘ = 1 + amplitude · sin(2π t / period)` from lift-off: the patient speeds up and slows down
+/// in turn (thesis Fig. 4.6, ±50 % with `amplitude = 0.5`).
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct OscillationProfile {
+    /// Relative amplitude, in [0, 1).
+    pub amplitude: f64,
+    /// Period [s].
+    pub period: f64,
+    #[serde(default)]
+    pub steps: Option<Vec<usize>>,
+}
+
+impl OscillationProfile {
+    /// `(ηᵘ, η̇ᵘ, η̈ᵘ)` at `t` after lift-off.
+    pub fn phase(&self, t: f64) -> [f64; 3] {
+        let w = 2.0 * std::f64::consts::PI / self.period;
+        let a = self.amplitude;
+        [t + a / w * (1.0 - (w * t).cos()), 1.0 + a * (w * t).sin(), a * w * (w * t).cos()]
+    }
+
+    /// The time after lift-off at which ηᵘ reaches `nominal` (η̇ᵘ ≥ 1 − amplitude > 0: Newton,
+    /// bounded).
+    pub fn step_end(&self, nominal: f64) -> f64 {
+        let mut t = nominal;
+        for _ in 0..50 {
+            let [eta, eta_dot, _] = self.phase(t);
+            let step = (eta - nominal) / eta_dot;
+            t -= step;
+            if step.abs() < 1e-12 {
+                break;
+            }
+        }
+        t
+    }
 }
 
 /// The η̇ᵘ profile of (3.42) and thesis Fig. 3.15.
@@ -97,6 +136,7 @@ fn default_drive_damping() -> f64 {
 #[serde(deny_unknown_fields)]
 struct PatientFile {
     velocity: Option<VelocityProfile>,
+    oscillation: Option<OscillationProfile>,
     torque: Option<TorqueProfile>,
 }
 
@@ -105,11 +145,16 @@ impl SimulatedPatient {
     /// nominal patient; `[velocity]` and `[torque]` are exclusive.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<SimulatedPatient, String> {
         let f: PatientFile = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
-        let p = match (f.velocity, f.torque) {
-            (Some(_), Some(_)) => return Err(format!("{origin}: [velocity] and [torque] cannot both be given")),
-            (Some(v), None) => SimulatedPatient::Velocity(v),
-            (None, Some(t)) => SimulatedPatient::Torque(t),
-            (None, None) => SimulatedPatient::Nominal,
+        let given =
+            usize::from(f.velocity.is_some()) + usize::from(f.oscillation.is_some()) + usize::from(f.torque.is_some());
+        if given > 1 {
+            return Err(format!("{origin}: [velocity], [oscillation] and [torque] cannot both be given"));
+        }
+        let p = match (f.velocity, f.oscillation, f.torque) {
+            (Some(v), _, _) => SimulatedPatient::Velocity(v),
+            (_, Some(o), _) => SimulatedPatient::Oscillation(o),
+            (_, _, Some(t)) => SimulatedPatient::Torque(t),
+            _ => SimulatedPatient::Nominal,
         };
         p.validate().map_err(|e| format!("{origin}: {e}"))?;
         Ok(p)
@@ -151,6 +196,16 @@ impl SimulatedPatient {
                 }
                 Ok(())
             }
+            SimulatedPatient::Oscillation(o) => {
+                check(&[("oscillation.amplitude", o.amplitude), ("oscillation.period", o.period)])?;
+                if !(0.0..1.0).contains(&o.amplitude) {
+                    return Err(format!("oscillation.amplitude = {} must be in [0, 1)", o.amplitude));
+                }
+                if o.period <= 0.0 {
+                    return Err(format!("oscillation.period = {} must be positive", o.period));
+                }
+                Ok(())
+            }
             SimulatedPatient::Torque(t) => {
                 check(&[
                     ("torque.magnitude", t.magnitude),
@@ -189,6 +244,9 @@ impl SimulatedPatient {
                 "velocity: eta_bar {} from {} s for {} s (smoothing {} s)",
                 v.eta_bar, v.t_eta, v.delta_tau, v.smoothing
             ),
+            SimulatedPatient::Oscillation(o) => {
+                format!("oscillation: ±{:.0} % with a period of {} s", 100.0 * o.amplitude, o.period)
+            }
             SimulatedPatient::Torque(t) => {
                 format!("torque: {} N m along the motion from {} s for {} s", t.magnitude, t.onset, t.duration)
             }
@@ -200,9 +258,32 @@ impl SimulatedPatient {
         let steps = match self {
             SimulatedPatient::Nominal => return false,
             SimulatedPatient::Velocity(v) => &v.steps,
+            SimulatedPatient::Oscillation(o) => &o.steps,
             SimulatedPatient::Torque(t) => &t.steps,
         };
         steps.as_ref().is_none_or(|s| s.contains(&k))
+    }
+}
+
+impl SimulatedPatient {
+    /// The patient's phase `(ηᵘ, η̇ᵘ, η̈ᵘ)` at `t` after lift-off, for the patients that prescribe
+    /// one (velocity and oscillation profiles); `None` otherwise.
+    pub fn phase(&self, t: f64) -> Option<[f64; 3]> {
+        match self {
+            SimulatedPatient::Velocity(v) => Some(v.phase(t)),
+            SimulatedPatient::Oscillation(o) => Some(o.phase(t)),
+            _ => None,
+        }
+    }
+
+    /// When a prescribed phase reaches `nominal` (the step's nominal duration), or the reason it
+    /// cannot; `None` for the patients without a prescribed phase.
+    pub fn step_end(&self, nominal: f64) -> Option<Result<f64, String>> {
+        match self {
+            SimulatedPatient::Velocity(v) => Some(v.step_end(nominal)),
+            SimulatedPatient::Oscillation(o) => Some(Ok(o.step_end(nominal))),
+            _ => None,
+        }
     }
 }
 

@@ -283,3 +283,24 @@ fn optimal_planning_walks_the_thesis_slow_down_with_a_feasible_cop() {
         assert!(st.rate_min < 0.7, "{st:?}");
     }
 }
+
+#[test]
+fn optimal_planning_filters_a_fifty_percent_oscillation() {
+    // Thesis Fig. 4.6's target: the patient's velocity oscillates ±50 % (period 0.5 s). In
+    // closed loop on both gaits, with OP: every step planned, σ^opt reaches L_max exactly when
+    // the planned step ends, u^opt (p^OP) in the CoP box at every tick, the walk completes.
+    let osc = "[oscillation]\namplitude = 0.5\nperiod = 0.5\n";
+    for gait in ["flatfoot", "footrolling"] {
+        let s = run_with(ControllerKind::Op, gait, osc).unwrap();
+        assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{gait}: {s:?}");
+        let done: Vec<_> = s.per_step.iter().filter(|x| x.completed).collect();
+        assert!(done.len() >= 8, "{gait}: {} steps", done.len());
+        for st in &done {
+            assert!(st.op_planned, "{gait}: {st:?}");
+            assert!((st.sigma_end - st.length).abs() < 1e-9, "{gait}: {st:?}");
+            assert!(st.reference_cop_box_excursion_m < 1e-4, "{gait}: {st:?}");
+        }
+        // The planner did filter the patient: it retimed the steps.
+        assert!(done.iter().any(|x| x.op_retimed_ticks > 0 && x.op_max_time_change_s > 0.01), "{gait}");
+    }
+}

@@ -148,3 +148,39 @@ fn shipped_patient_files_load() {
         }
     }
 }
+
+#[test]
+fn oscillation_phase_is_consistent_and_its_step_end_exact() {
+    let SimulatedPatient::Oscillation(o) =
+        SimulatedPatient::from_toml_str("[oscillation]\namplitude = 0.5\nperiod = 0.5\n", "x").unwrap()
+    else {
+        panic!()
+    };
+    let h = 1e-6;
+    for i in 0..40 {
+        let t = 0.037 * i as f64;
+        let [_, ed, edd] = o.phase(t);
+        assert!(((o.phase(t + h)[0] - o.phase(t - h)[0]) / (2.0 * h) - ed).abs() < 1e-6);
+        assert!(((o.phase(t + h)[1] - o.phase(t - h)[1]) / (2.0 * h) - edd).abs() < 1e-4);
+        assert!((0.5 - 1e-12..=1.5 + 1e-12).contains(&ed));
+    }
+    let end = o.step_end(1.0);
+    assert!((o.phase(end)[0] - 1.0).abs() < 1e-10);
+    for (text, needle) in [
+        ("[oscillation]\namplitude = 1.0\nperiod = 0.5\n", "oscillation.amplitude"),
+        ("[oscillation]\namplitude = 0.5\nperiod = 0\n", "oscillation.period"),
+        (
+            "[oscillation]\namplitude = 0.5\nperiod = 0.5\n[velocity]\neta_bar = 1\nt_eta = 0\ndelta_tau = 0\n",
+            "cannot both",
+        ),
+    ] {
+        let e = SimulatedPatient::from_toml_str(text, "bad.toml").unwrap_err();
+        assert!(e.contains(needle), "{e}");
+    }
+    let p = SimulatedPatient::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../problems/patients/oscillation.toml"
+    )))
+    .unwrap();
+    assert!(matches!(p, SimulatedPatient::Oscillation(_)));
+}
