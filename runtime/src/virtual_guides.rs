@@ -398,14 +398,12 @@ fn hermite(p0: f64, p1: f64, m0: f64, m1: f64, u: f64) -> (f64, f64) {
 }
 
 /// The schedule velocity of (3.14): `σ̇ = Tᵀ [K_p (q − P) + K_d q̇] / (Tᵀ K_d T)`, the σ̇ that
-/// nullifies the projection of the path PD (3.8) on the tangent (3.13). Diagonal gains.
+/// nullifies the projection of the path PD (3.8) on the tangent (3.13). Diagonal gains. The
+/// formula is `optimal_planning::free_final_time::virtual_guide_velocity`'s (the planner's input (4.8)); here a
+/// degenerate case (zero denominator, non-finite data, mismatched lengths) gives σ̇ = 0: the
+/// guide holds still.
 pub fn schedule_velocity(p: &[f64], tangent: &[f64], q: &[f64], v: &[f64], kp: &[f64], kd: &[f64]) -> f64 {
-    let (mut num, mut den) = (0.0, 0.0);
-    for j in 0..p.len() {
-        num += tangent[j] * (kp[j] * (q[j] - p[j]) + kd[j] * v[j]);
-        den += tangent[j] * kd[j] * tangent[j];
-    }
-    if den > 0.0 { num / den } else { 0.0 }
+    crate::optimal_planning::free_final_time::virtual_guide_velocity(tangent, q, p, v, kp, kd).unwrap_or(0.0)
 }
 
 /// The path PD of (3.8): `τ = K_p (P(σ) − q) + K_d (T(σ) σ̇ − q̇)` into `out`.
