@@ -494,29 +494,22 @@ impl RehabilitationController {
     fn tick_inner(&mut self, pb: &Playback, t: f64, m: &Measured<'_>) -> Result<(), RehabilitationError> {
         let dt = self.passive.settings().dt;
         // 1. Patient → schedule.
-        let mut guard = 0;
-        loop {
-            guard += 1;
-            if self.split.is_none() {
-                let k = pb.segment_at(self.clock);
-                let seg = pb.segments()[k];
-                let single = pb.artifact().domains[seg.domain].contacts.len() == 1;
-                // A single support starts: lift-off (unless the clock is at its very end).
-                if single && self.clock < seg.start + seg.duration - 1e-9 && guard < 4 {
-                    self.lift_off(pb, k, t, m)?;
-                    continue;
-                }
-                break;
+        if self.split.is_none() {
+            let k = pb.segment_at(self.clock);
+            let seg = pb.segments()[k];
+            let single = pb.artifact().domains[seg.domain].contacts.len() == 1;
+            // A single support starts: lift-off (unless the clock is at its very end).
+            if single && self.clock < seg.start + seg.duration - 1e-9 {
+                self.lift_off(pb, k, t, m)?;
             }
-            break;
         }
         if let Some(sp) = &mut self.split {
             let seg = pb.segments()[sp.segment];
             let elapsed = (t - sp.t_lift).max(0.0);
             let op_active = self.op.as_ref().is_some_and(|o| o.active.is_some());
-            let (t_l, rate, rate_dot, sigma_dot_u) = match (&self.patient, sp.profiled) {
-                (p, true) if p.phase(elapsed).is_some() => {
-                    let [eta, eta_dot, eta_ddot] = p.phase(elapsed).unwrap_or([elapsed, 1.0, 0.0]);
+            let prescribed = if sp.profiled { self.patient.phase(elapsed) } else { None };
+            let (t_l, rate, rate_dot, sigma_dot_u) = match (&self.patient, prescribed) {
+                (_, Some([eta, eta_dot, eta_ddot])) => {
                     let (_, sd) = self.path.arc_length(eta);
                     (eta, eta_dot, eta_ddot, sd * eta_dot)
                 }
