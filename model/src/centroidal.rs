@@ -23,13 +23,13 @@ pub fn centroidal_momentum<S: Scalar>(model: &Model, data: &mut Data<S>) -> (Vec
     (h.ang - c.cross(&h.lin), h.lin)
 }
 
-/// Kinetic energy `½ Σ v_iᵀ I_i v_i`, from body velocities.
-pub fn kinetic_energy<S: Scalar>(model: &Model, data: &Data<S>) -> S {
-    model
-        .joints
-        .iter()
-        .enumerate()
-        .fold(S::zero(), |e, (i, j)| e + Inertia::lift(&j.inertia).kinetic_energy(&data.v[i]))
+/// Kinetic energy `½ Σ v_iᵀ I_i v_i + ½ Σ armature_j v_j²` (bodies, then the actuators'
+/// rotors), from the body velocities of [`crate::forward_kinematics_velocity`] and the joint
+/// velocities `v` it was given: `½ vᵀ M v` with the M of [`crate::crba`].
+pub fn kinetic_energy<S: Scalar>(model: &Model, data: &Data<S>, v: &[S]) -> S {
+    model.joints.iter().enumerate().fold(S::zero(), |e, (i, j)| {
+        e + Inertia::lift(&j.inertia).kinetic_energy(&data.v[i]) + S::c(0.5 * j.armature) * v[j.idx] * v[j.idx]
+    })
 }
 
 /// Potential energy `−m gᵀ c`, from [`crate::forward_kinematics`].

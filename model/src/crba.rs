@@ -8,7 +8,8 @@ use crate::model::Model;
 use crate::scalar::Scalar;
 use crate::spatial::Inertia;
 
-/// Fills `data.m` (full, symmetric) with `M(q)` and returns it.
+/// Fills `data.m` (full, symmetric) with `M(q)` and returns it, the actuators' reflected
+/// inertia ([`crate::model::Joint::armature`]) on the diagonal.
 pub fn crba<'d, S: Scalar>(model: &Model, data: &'d mut Data<S>, q: &[S]) -> &'d nalgebra::DMatrix<S> {
     forward_kinematics(model, data, q);
     crba_after_kinematics(model, data);
@@ -25,7 +26,7 @@ pub(crate) fn crba_after_kinematics<S: Scalar>(model: &Model, data: &mut Data<S>
     for (i, joint) in model.joints.iter().enumerate().rev() {
         let f = data.ycrb[i].mul_motion(&data.s_world[i]);
         let ii = joint.idx;
-        data.m[(ii, ii)] = data.s_world[i].dot(&f);
+        data.m[(ii, ii)] = data.s_world[i].dot(&f) + S::c(joint.armature);
         let mut k = i;
         while let Some(p) = model.joints[k].parent {
             k = p;

@@ -16,6 +16,7 @@
 //! | [`forward_dynamics`] | (2.13) | accelerations from torques and wrenches |
 //! | [`derivatives`] | | exact derivatives of RNEA |
 //! | [`symmetry`] | (2.12e) | left/right mirror map |
+//! | [`transmission`] | | actuators' reflected inertia from `<transmission>` |
 
 pub mod centroidal;
 pub mod com;
@@ -31,6 +32,7 @@ pub mod rnea;
 pub mod scalar;
 pub mod spatial;
 pub mod symmetry;
+pub mod transmission;
 pub mod urdf;
 
 pub use centroidal::{centroidal_momentum, kinetic_energy, potential_energy};

@@ -102,6 +102,11 @@ pub struct Joint {
     pub is_base: bool,
     /// Inertia of the body (with every fixed child merged) in the joint frame.
     pub inertia: Inertia<f64>,
+    /// Reflected inertia of the joint's actuator, `J_rotor · N²` (kg m², or kg for a prismatic
+    /// joint), from the URDF's `<transmission>`: added to the diagonal of M(q) in (2.10), as
+    /// MuJoCo's `armature` and Pinocchio's `Model::armature`. Zero without a transmission. On
+    /// Atalante, ≈100:1 gearboxes (thesis §2.1.1) make it the dominant inertia of a swing joint.
+    pub armature: f64,
 }
 
 impl Joint {

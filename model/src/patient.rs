@@ -184,6 +184,18 @@ pub struct ExoLinksSpec {
     pub foot: RigidLinkSpec,
 }
 
+/// A joint's drive: the motor's rotor and the gearbox between it and the joint. Written to the
+/// URDF as a `<transmission>`; its reflected inertia `rotor_inertia · gear_ratio²` adds to the
+/// joint's diagonal of M(q) ([`crate::model::Joint::armature`]).
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorSpec {
+    /// Rotor inertia about its axis [kg m²].
+    pub rotor_inertia: f64,
+    /// Gear ratio (motor turns per joint turn).
+    pub gear_ratio: f64,
+}
+
 /// A revolute joint with a data-given origin (w.r.t. the parent link).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -193,6 +205,9 @@ pub struct JointSpec {
     pub upper: f64,
     pub effort: f64,
     pub velocity: f64,
+    /// The drive (none: a joint without reflected inertia).
+    #[serde(default)]
+    pub actuator: Option<ActuatorSpec>,
 }
 
 /// A revolute joint whose origin follows from the patient's lengths.
@@ -203,6 +218,9 @@ pub struct LimitSpec {
     pub upper: f64,
     pub effort: f64,
     pub velocity: f64,
+    /// The drive (none: a joint without reflected inertia).
+    #[serde(default)]
+    pub actuator: Option<ActuatorSpec>,
 }
 
 /// The exoskeleton's joints (left leg; the right is mirrored).
@@ -547,11 +565,19 @@ fn check_limits(path: &Path, field: &str, l: &LimitSpec) -> Result<(), PatientEr
         ));
     }
     positive(path, &format!("{field}.effort"), l.effort)?;
-    positive(path, &format!("{field}.velocity"), l.velocity)
+    positive(path, &format!("{field}.velocity"), l.velocity)?;
+    if let Some(a) = &l.actuator {
+        finite(path, &format!("{field}.actuator.rotor_inertia"), &[a.rotor_inertia])?;
+        if a.rotor_inertia < 0.0 {
+            return Err(invalid(path, &format!("{field}.actuator.rotor_inertia"), "must be >= 0"));
+        }
+        positive(path, &format!("{field}.actuator.gear_ratio"), a.gear_ratio)?;
+    }
+    Ok(())
 }
 
 fn limits_of(j: &JointSpec) -> LimitSpec {
-    LimitSpec { lower: j.lower, upper: j.upper, effort: j.effort, velocity: j.velocity }
+    LimitSpec { lower: j.lower, upper: j.upper, effort: j.effort, velocity: j.velocity, actuator: j.actuator }
 }
 
 fn validate_exo(exo: &ExoskeletonSpec) -> Result<(), PatientError> {
@@ -1091,7 +1117,7 @@ fn emit(
 ) {
     let s = &exo.sole;
     let _ = writeln!(out, "<!-- {header} -->");
-    let _ = writeln!(out, "<robot name=\"{name}\">");
+    let _ = writeln!(out, "<robot name=\"{name}\" xmlns:drake=\"http://drake.mit.edu\">");
     let frame = |out: &mut String, link: &str, parent: &str, xyz: Vector3<f64>| {
         let _ = writeln!(out, "  <joint name=\"{link}_joint\" type=\"fixed\">");
         let _ = writeln!(out, "    <origin xyz=\"{}\" rpy=\"0 0 0\"/>", vec3(&xyz));
@@ -1166,6 +1192,18 @@ fn emit(
             {
                 frame(out, &format!("{side}_sole_{corner}"), foot, c + Vector3::new(dx, dy, 0.0));
             }
+        }
+    }
+    for jt in &skel.joints {
+        if let Some(a) = &jt.limits.actuator {
+            let _ = writeln!(out, "  <transmission name=\"{}_transmission\">", jt.name);
+            let _ = writeln!(out, "    <type>transmission_interface/SimpleTransmission</type>");
+            let _ = writeln!(out, "    <joint name=\"{}\"/>", jt.name);
+            let _ = writeln!(out, "    <actuator name=\"{}_motor\">", jt.name);
+            let _ = writeln!(out, "      <mechanicalReduction>{}</mechanicalReduction>", num(a.gear_ratio));
+            let _ = writeln!(out, "      <drake:rotor_inertia value=\"{}\"/>", num(a.rotor_inertia));
+            let _ = writeln!(out, "    </actuator>");
+            let _ = writeln!(out, "  </transmission>");
         }
     }
     let _ = writeln!(out, "</robot>");

@@ -17,7 +17,8 @@ pub struct ExternalWrench<S> {
 
 /// Generalized forces `τ = M(q) a + C(q, v) − Σ J_iᵀ f_i`, i.e. the left
 /// side of thesis (2.10) minus the contact term, by RNEA (Featherstone
-/// Table 5.1). Gravity enters as a fictitious base acceleration.
+/// Table 5.1). Gravity enters as a fictitious base acceleration. M includes
+/// the actuators' reflected inertia ([`crate::model::Joint::armature`]).
 /// The result is `data.tau` (indexed like v); body forces are in `data.f`.
 pub fn rnea<'d, S: Scalar>(
     model: &Model,
@@ -60,7 +61,7 @@ pub fn rnea<'d, S: Scalar>(
         data.f[b] -= local;
     }
     for (i, joint) in model.joints.iter().enumerate().rev() {
-        data.tau[joint.idx] = subspace_dot(joint, &data.f[i]);
+        data.tau[joint.idx] = subspace_dot(joint, &data.f[i]) + S::c(joint.armature) * a[joint.idx];
         if let Some(p) = joint.parent {
             let fp = data.li_x_i[i].act_force(&data.f[i]);
             data.f[p] += fp;

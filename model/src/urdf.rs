@@ -3,6 +3,8 @@
 //! Revolute, continuous and prismatic joints become model joints; fixed
 //! joints are merged: the child's inertia is added to its moving ancestor
 //! and the child link stays reachable as a [`Frame`]. Every link is a frame.
+//! `<transmission>` elements give the actuators' reflected inertia
+//! ([`crate::transmission`]).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -23,7 +25,26 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
     let path = origin.to_string();
     let robot = urdf_rs::read_from_string(text)
         .map_err(|e| ModelError::Malformed { path: path.clone(), message: e.to_string() })?;
-    build(&robot, &path, base)
+    let mut model = build(&robot, &path, base)?;
+    for t in crate::transmission::parse_transmissions(text, &path)? {
+        let Some(j) = model.joints.iter_mut().find(|j| !j.is_base && j.name == t.joint) else {
+            let fixed = robot.joints.iter().any(|j| j.name == t.joint);
+            return Err(ModelError::Invalid {
+                path,
+                message: format!(
+                    "transmission `{}` drives joint `{}`, {}",
+                    t.name,
+                    t.joint,
+                    if fixed { "a fixed joint" } else { "which the URDF does not have" }
+                ),
+            });
+        };
+        if j.armature != 0.0 {
+            return Err(ModelError::Duplicate { path, what: "transmission for joint", name: t.joint });
+        }
+        j.armature = t.armature();
+    }
+    Ok(model)
 }
 
 fn pose(o: &urdf_rs::Pose) -> Transform<f64> {
@@ -155,6 +176,7 @@ fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind) -> Result<Model, Mo
                 limits: JointLimits::NONE,
                 is_base: true,
                 inertia: Inertia::zeros(),
+                armature: 0.0,
             });
         }
         Some(5)
@@ -309,6 +331,7 @@ impl Walk<'_> {
                 limits,
                 is_base: false,
                 inertia: Inertia::zeros(),
+                armature: 0.0,
             });
             self.next_idx += 1;
             self.visit(child, Some(id), Transform::identity())?;

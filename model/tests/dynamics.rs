@@ -170,7 +170,7 @@ fn rk4(model: &Model, data: &mut Data<f64>, x: &mut [f64], tau: &[f64], dt: f64)
 fn energy(model: &Model, data: &mut Data<f64>, x: &[f64]) -> (f64, f64) {
     let n = model.nv();
     forward_kinematics_velocity(model, data, &x[..n], &x[n..]);
-    let t_bodies = kinetic_energy(model, data);
+    let t_bodies = kinetic_energy(model, data, &x[n..]);
     let pot = potential_energy(model, data);
     let m = crba(model, data, &x[..n]).clone();
     let v = nalgebra::DVector::from_column_slice(&x[n..]);

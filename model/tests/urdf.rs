@@ -131,3 +131,104 @@ fn bad_joints() {
     ));
     assert!(err(&t).contains("joint `j`: joint type Floating is not supported"));
 }
+
+/// `<transmission>`: the reflected inertia J N² lands on exactly the declared joints, and M(q)
+/// differs from the same robot without transmissions by that diagonal and nothing else (an
+/// independent check of CRBA's armature term); RNEA adds armature·a to those joints only.
+#[test]
+fn transmissions_add_the_reflected_inertia_to_the_mass_matrix_diagonal() {
+    let with = common::biped();
+    let text = common::biped_urdf();
+    let stripped = {
+        let mut t = text.clone();
+        while let Some(a) = t.find("<transmission") {
+            let b = t[a..].find("</transmission>").expect("closed") + a + "</transmission>".len();
+            t.replace_range(a..b, "");
+        }
+        t
+    };
+    let without = parse_urdf(&stripped, "stripped.urdf", BaseKind::Floating).unwrap();
+    for j in with.joints.iter() {
+        let expected = common::BIPED_ARMATURE.iter().find(|(n, _)| *n == j.name).map_or(0.0, |(_, a)| *a);
+        assert!((j.armature - expected).abs() < 1e-12, "{}: armature {} ≠ {expected}", j.name, j.armature);
+    }
+    let mut rng = common::Rng::new(3);
+    let n = with.nv();
+    let q = rng.vec(n, 0.5);
+    let a = rng.vec(n, 1.0);
+    let v = rng.vec(n, 1.0);
+    let (mut d1, mut d2) = (Data::new(&with), Data::new(&without));
+    let m1 = crba(&with, &mut d1, &q).clone();
+    let m2 = crba(&without, &mut d2, &q).clone();
+    let t1 = rnea(&with, &mut d1, &q, &v, &a, &[]).clone();
+    let t2 = rnea(&without, &mut d2, &q, &v, &a, &[]).clone();
+    for j in with.joints.iter() {
+        for k in 0..n {
+            let diff = m1[(j.idx, k)] - m2[(j.idx, k)];
+            let want = if k == j.idx { j.armature } else { 0.0 };
+            assert!((diff - want).abs() < 1e-12, "M[{}, {k}] moved by {diff}, expected {want}", j.name);
+        }
+        let dt = t1[j.idx] - t2[j.idx];
+        assert!((dt - j.armature * a[j.idx]).abs() < 1e-10, "{}: τ moved by {dt}", j.name);
+    }
+}
+
+#[test]
+fn bad_transmissions_are_refused_naming_the_transmission() {
+    let body = format!(
+        r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>"#
+    );
+    let with = |t: &str| {
+        format!(r#"<?xml version="1.0"?><robot name="r" xmlns:drake="http://drake.mit.edu">{body}{t}</robot>"#)
+    };
+    let cases = [
+        (
+            r#"<transmission name="t1"><joint name="nope"/><actuator name="m"><drake:rotor_inertia value="1"/></actuator></transmission>"#,
+            "does not have",
+        ),
+        (
+            r#"<transmission name="t2"><actuator name="m"><drake:rotor_inertia value="1"/></actuator></transmission>"#,
+            "t2` names no <joint>",
+        ),
+        (
+            r#"<transmission name="t3"><joint name="j"/><actuator name="m"><drake:rotor_inertia value="-1"/></actuator></transmission>"#,
+            "negative",
+        ),
+        (
+            r#"<transmission name="t4"><joint name="j"/><actuator name="m"><mechanicalReduction>abc</mechanicalReduction><drake:rotor_inertia value="1"/></actuator></transmission>"#,
+            "not a number",
+        ),
+        (
+            r#"<transmission name="t5"><joint name="j"/><actuator name="m"><drake:gear_ratio value="0"/></actuator></transmission>"#,
+            "zero",
+        ),
+        (
+            r#"<transmission name="t6"><joint name="j"/><actuator name="m"><drake:rotor_inertia value="NaN"/></actuator></transmission>"#,
+            "not finite",
+        ),
+        (r#"<transmission name="t7"><joint name="j"/><joint name="j"/></transmission>"#, "two joints"),
+        (
+            r#"<transmission name="t8"><joint name="j"/><actuator name="m"><drake:rotor_inertia/></actuator></transmission>"#,
+            "without a `value`",
+        ),
+        (
+            r#"<transmission name="a"><joint name="j"/><actuator name="m"><drake:rotor_inertia value="1"/></actuator></transmission><transmission name="b"><joint name="j"/><actuator name="m"><drake:rotor_inertia value="1"/></actuator></transmission>"#,
+            "duplicate transmission for joint name `j`",
+        ),
+    ];
+    for (t, expected) in cases {
+        let e = err(&with(t));
+        assert!(e.starts_with("bad.urdf: ") && e.contains(expected), "{t}: {e}");
+    }
+    // The ROS-1 spelling, mechanicalReduction directly under <transmission>, and a transmission
+    // without a rotor inertia (adds nothing).
+    let ok = with(
+        r#"<transmission name="old"><joint name="j"/><mechanicalReduction>50</mechanicalReduction><actuator name="m"><drake:rotor_inertia value="2e-4"/></actuator></transmission>"#,
+    );
+    let m = parse_urdf(&ok, "ok.urdf", BaseKind::Fixed).unwrap();
+    assert!((m.joints[0].armature - 0.5).abs() < 1e-12, "{}", m.joints[0].armature);
+    let none = with(
+        r#"<transmission name="t"><joint name="j"/><actuator name="m"><mechanicalReduction>50</mechanicalReduction></actuator></transmission>"#,
+    );
+    assert_eq!(parse_urdf(&none, "ok.urdf", BaseKind::Fixed).unwrap().joints[0].armature, 0.0);
+}

@@ -90,7 +90,7 @@ fn leg(side: &str, s: f64) -> String {
 /// A 12-joint mirror-symmetric biped plus a prismatic and a continuous
 /// joint on the sagittal plane: 6 + 14 coordinates.
 pub fn biped_urdf() -> String {
-    let mut x = String::from(r#"<?xml version="1.0"?><robot name="test_biped">"#);
+    let mut x = String::from(r#"<?xml version="1.0"?><robot name="test_biped" xmlns:drake="http://drake.mit.edu">"#);
     x += &format!(
         r#"<link name="pelvis">{}</link>"#,
         inertial(10.0, [0.01, 0.0, 0.1], [0.3, 0.0, 0.02, 0.25, 0.0, 0.2], 1.0)
@@ -107,9 +107,25 @@ pub fn biped_urdf() -> String {
         r#"<link name="head">{}</link>"#,
         inertial(4.0, [0.03, 0.0, 0.1], [0.02, 0.0, 0.001, 0.02, 0.0, 0.015], 1.0)
     );
+    // Geared actuators (the reflected inertia J N² of thesis §2.1.1's gearboxes), in both the
+    // ROS and the Drake spellings, on joints of both kinds, so every dynamics identity of the
+    // tests also covers the armature: knees 1e-4 × 100², hip pitches 2e-5 × 60², backpack 0.5 kg.
+    for side in ["left", "right"] {
+        x += &format!(
+            r#"<transmission name="{side}_knee_tr"><type>transmission_interface/SimpleTransmission</type><joint name="{side}_knee"><hardwareInterface>EffortJointInterface</hardwareInterface></joint><actuator name="{side}_knee_motor"><mechanicalReduction>100</mechanicalReduction><drake:rotor_inertia value="1e-4"/></actuator></transmission>"#
+        );
+        x += &format!(
+            r#"<transmission name="{side}_hip_pitch_tr"><joint name="{side}_hip_pitch"/><actuator name="m"><drake:gear_ratio value="-60"/><drake:rotor_inertia value="2e-5"/></actuator></transmission>"#
+        );
+    }
+    x += r#"<transmission name="pack_tr"><joint name="backpack"/><actuator name="pack_motor"><drake:rotor_inertia value="0.5"/></actuator></transmission>"#;
     x += "</robot>";
     x
 }
+
+/// Reflected inertia the test biped's transmissions declare, by joint name.
+pub const BIPED_ARMATURE: [(&str, f64); 5] =
+    [("left_knee", 1.0), ("right_knee", 1.0), ("left_hip_pitch", 0.072), ("right_hip_pitch", 0.072), ("backpack", 0.5)];
 
 pub fn biped() -> Model {
     parse_urdf(&biped_urdf(), "test_biped.urdf", BaseKind::Floating).expect("test biped loads")

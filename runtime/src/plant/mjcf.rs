@@ -5,7 +5,8 @@
 //! `exo_model::load_urdf`), placed at the joint placement in its parent body, with the model's
 //! exact inertia (mass, CoM, `fullinertia` about the CoM in the body frame); a `freejoint` at the
 //! root of a floating-base model (thesis (2.1): six unactuated coordinates); one `hinge` /
-//! `slide` per actuated joint with the URDF axis and position range; one `motor` per actuated
+//! `slide` per actuated joint with the URDF axis, position range and the actuator's reflected
+//! inertia as `armature` (URDF `<transmission>`); one `motor` per actuated
 //! joint with gear 1 and `ctrlrange = ±effort` (URDF effort limit); a site per model frame (name =
 //! frame name); per foot a sole collision geometry centred on the caller's sole frame; a ground
 //! plane; and the IMU sensors (`framequat`, `gyro`, `accelerometer`) at the IMU frame's site.
@@ -324,9 +325,11 @@ impl Ctx<'_> {
             } else {
                 " limited=\"false\"".to_string()
             };
+            // The actuator's reflected inertia (URDF <transmission>), as in M(q) of exo-model.
+            let armature = if j.armature > 0.0 { format!(" armature=\"{}\"", fmt(j.armature)) } else { String::new() };
             let _ = writeln!(
                 x,
-                "{pad}  <joint name=\"{}\" type=\"{kind}\" axis=\"{}\"{range}/>",
+                "{pad}  <joint name=\"{}\" type=\"{kind}\" axis=\"{}\"{range}{armature}/>",
                 xml_escape(&j.name),
                 fmt3(&j.axis.vector())
             );
