@@ -569,7 +569,7 @@ fn check_limits(path: &Path, field: &str, l: &LimitSpec) -> Result<(), PatientEr
     if let Some(a) = &l.actuator {
         finite(path, &format!("{field}.actuator.rotor_inertia"), &[a.rotor_inertia])?;
         if a.rotor_inertia < 0.0 {
-            return Err(invalid(path, &format!("{field}.actuator.rotor_inertia"), "must be >= 0"));
+            return Err(invalid(path, format!("{field}.actuator.rotor_inertia"), "must be >= 0"));
         }
         positive(path, &format!("{field}.actuator.gear_ratio"), a.gear_ratio)?;
     }

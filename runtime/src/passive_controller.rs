@@ -57,9 +57,16 @@ pub struct PassiveSettings {
     pub max_joint_acceleration: f64,
     /// Horizon [s] over which the position limits are kept (2.29).
     pub bound_horizon: f64,
-    /// PD (2.46) on the actuated joints.
-    pub pd_kp: f64,
-    pub pd_kd: f64,
+    /// PD (2.46) on the actuated joints, from the model ([`joint_pd_gains`]): joint j's
+    /// stiffness is its effort limit over `pd_saturation_error` [rad] (the tracking error at which
+    /// the PD alone asks the whole effort), at most `I_j pd_max_bandwidth²` [rad/s]; its damping
+    /// `2 ζ √(K_p I_j)` with `ζ = pd_damping_ratio` and `I_j` the joint's reflected inertia.
+    pub pd_saturation_error: f64,
+    pub pd_max_bandwidth: f64,
+    pub pd_damping_ratio: f64,
+    /// One stiffness and one damping for every joint instead of the model's (optional).
+    pub pd_kp: Option<f64>,
+    pub pd_kd: Option<f64>,
     /// Add the nominal torques τ* of the artifact to the PD (feed-forward).
     pub feedforward: bool,
     /// Time constant [s] with which the integrated joint targets return to
@@ -76,6 +83,33 @@ pub struct PassiveSettings {
     /// the flat-foot walk drifts 23 cm; at 30 ms the foot-rolling gait tracks best (1.2 cm) but
     /// pushes are absorbed as well.
     pub com_correction_leak: f64,
+}
+
+/// Default [`PassiveSettings::pd_saturation_error`] [rad].
+pub const PD_SATURATION_ERROR: f64 = 0.04;
+/// Default [`PassiveSettings::pd_max_bandwidth`] [rad/s].
+pub const PD_MAX_BANDWIDTH: f64 = 150.0;
+/// Default damping ratio of the joint PD.
+pub const PD_DAMPING_RATIO: f64 = 0.7;
+
+/// Joint PD gains (2.46) from the model, in actuated order. `I_j = M_jj(q = 0)` is the joint's
+/// reflected inertia (CRBA: the actuator's armature, [`exo_model::model::Joint::armature`], plus
+/// the composite inertia of the bodies the joint moves);
+/// `K_p = min(effort_j / pd_saturation_error, I_j pd_max_bandwidth²)`, `K_d = 2 ζ √(K_p I_j)`.
+/// `pd_kp` / `pd_kd`, when set, replace the stiffness / damping of every joint.
+pub fn joint_pd_gains(model: &Model, s: &PassiveSettings) -> (Vec<f64>, Vec<f64>) {
+    let mut data = Data::new(model);
+    let m = exo_model::crba(model, &mut data, &vec![0.0; model.nq()]);
+    model
+        .actuated()
+        .map(|j| {
+            let i = m[(j.idx, j.idx)];
+            let w = s.pd_max_bandwidth;
+            let kp = s.pd_kp.unwrap_or((j.limits.effort / s.pd_saturation_error).min(i * w * w));
+            let kd = s.pd_kd.unwrap_or(2.0 * s.pd_damping_ratio * (kp * i).sqrt());
+            (kp, kd)
+        })
+        .unzip()
 }
 
 impl Default for PassiveSettings {
@@ -96,8 +130,11 @@ impl Default for PassiveSettings {
             posture_kd: 20.0,
             max_joint_acceleration: 200.0,
             bound_horizon: 0.05,
-            pd_kp: 5000.0,
-            pd_kd: 50.0,
+            pd_saturation_error: PD_SATURATION_ERROR,
+            pd_max_bandwidth: PD_MAX_BANDWIDTH,
+            pd_damping_ratio: PD_DAMPING_RATIO,
+            pd_kp: None,
+            pd_kd: None,
             feedforward: true,
             target_leak: 0.005,
             com_correction_leak: 0.05,
@@ -139,8 +176,11 @@ impl PassiveSettings {
             ("posture_kd", self.posture_kd),
             ("max_joint_acceleration", self.max_joint_acceleration),
             ("bound_horizon", self.bound_horizon),
-            ("pd_kp", self.pd_kp),
-            ("pd_kd", self.pd_kd),
+            ("pd_saturation_error", self.pd_saturation_error),
+            ("pd_max_bandwidth", self.pd_max_bandwidth),
+            ("pd_damping_ratio", self.pd_damping_ratio),
+            ("pd_kp", self.pd_kp.unwrap_or(0.0)),
+            ("pd_kd", self.pd_kd.unwrap_or(0.0)),
             ("target_leak", self.target_leak),
             ("com_correction_leak", self.com_correction_leak),
         ];
@@ -305,6 +345,9 @@ pub struct PassiveController {
     xi_dot: [f64; 2],
     /// Joint (index in `Model::joints`) of each velocity coordinate.
     joint_of: Vec<usize>,
+    /// Joint PD gains (2.46) in actuated order ([`joint_pd_gains`]).
+    kp: Vec<f64>,
+    kd: Vec<f64>,
     /// Integrated deviation of the joint targets from the nominal joints.
     dev_q: Vec<f64>,
     dev_v: Vec<f64>,
@@ -355,7 +398,10 @@ impl PassiveController {
             max_hard_rows: 0,
         };
         let nu = actuated.len();
+        let (kp, kd) = joint_pd_gains(model, &settings);
         Ok(PassiveController {
+            kp,
+            kd,
             model: model.clone(),
             settings,
             data: Data::new(model),
@@ -410,6 +456,11 @@ impl PassiveController {
 
     pub fn settings(&self) -> &PassiveSettings {
         &self.settings
+    }
+
+    /// Joint PD stiffness and damping (2.46), in actuated order ([`joint_pd_gains`]).
+    pub fn joint_gains(&self) -> (&[f64], &[f64]) {
+        (&self.kp, &self.kd)
     }
 
     /// The output of the last tick.
@@ -700,7 +751,9 @@ impl PassiveController {
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
             let tau = match swing.and_then(|sw| sw.joints.iter().position(|&x| x == j).map(|i| sw.tau[i])) {
                 Some(t) => t,
-                None => ff + s.pd_kp * (self.out.q_target[k] - m.q[j]) + s.pd_kd * (self.out.v_target[k] - m.v[j]),
+                None => {
+                    ff + self.kp[k] * (self.out.q_target[k] - m.q[j]) + self.kd[k] * (self.out.v_target[k] - m.v[j])
+                }
             };
             let lim = joint.limits.effort;
             self.out.tau[k] = tau.clamp(-lim, lim);

@@ -346,7 +346,6 @@ impl RehabilitationController {
             pos
         };
         let tr = TimeRescaling::new(model, &art.contact_frames).map_err(setup)?;
-        let ps = passive.settings().clone();
         Ok(RehabilitationController {
             synchronisation: settings.synchronisation,
             settings: settings.clone(),
@@ -377,8 +376,8 @@ impl RehabilitationController {
             sw_tau: vec![0.0; leg],
             sw_mq: vec![0.0; leg],
             sw_mv: vec![0.0; leg],
-            kp: vec![ps.pd_kp; leg],
-            kd: vec![ps.pd_kd; leg],
+            kp: vec![0.0; leg],
+            kd: vec![0.0; leg],
             blend: LiftOffBlend {
                 dq: vec![0.0; leg],
                 dv: vec![0.0; leg],
@@ -784,6 +783,10 @@ impl RehabilitationController {
             self.blend.dq[i] = dq;
             self.blend.dv[i] = dv;
             self.blend.da[i] = da;
+            // The swing leg's path PD (3.8) uses the joint PD's gains (2.46), from the model.
+            let (kp, kd) = self.passive.joint_gains();
+            self.kp[i] = kp[a];
+            self.kd[i] = kd[a];
         }
         let duration = seg.duration - local0;
         let (path, scratch, joints, blend) = (&mut self.path, &mut self.scratch, &self.leg_joints[foot], &self.blend);

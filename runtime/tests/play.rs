@@ -285,3 +285,26 @@ fn the_dcm_feedback_has_authority_under_a_push_and_a_mass_error() {
         without.max_com_error_m
     );
 }
+
+#[test]
+fn both_gaits_walk_with_4_ms_of_loop_latency_and_the_documented_noise() {
+    // Issue "a stabiliser that stabilises": 3 ms between the torque command and the drives, 1 ms
+    // between the sensors and the controller, and the documented sensor noise
+    // (problems/perturbations/latency_noise.toml), 10 s of each committed gait, the default
+    // controller. Without the drives' reflected inertia in the model (docs/passive-controller.md,
+    // "Latency") both falls within 2 s.
+    use exo_run::plant::PlantPerturbations;
+    use exo_run::play::{PlaySettings, play, read_artifact};
+    let file = root().join("problems/perturbations/latency_noise.toml");
+    let perturbations = PlantPerturbations::load(Some(&file), &[]).unwrap();
+    assert_eq!((perturbations.actuation.delay_ticks, perturbations.sensing.delay_ticks), (3, 1));
+    for gait in ["flatfoot", "footrolling"] {
+        let art = read_artifact(&root().join(format!("generated/{gait}.bin")), None).unwrap();
+        let model = exo_model::parse_urdf(&art.model_urdf, gait, exo_model::BaseKind::Floating).unwrap();
+        let settings = PlaySettings { perturbations: perturbations.clone(), ..PlaySettings::default() };
+        let out = play(art, gait, &model, &settings).unwrap();
+        assert!(!out.fell && out.stopped.is_none(), "{gait}: {out:?}");
+        assert!(out.duration_s >= 9.9, "{gait}: {out:?}");
+        assert!(out.max_com_error_m < 0.03, "{gait}: CoM error {} m", out.max_com_error_m);
+    }
+}
