@@ -60,10 +60,13 @@ pub struct PassiveSettings {
     /// PD (2.46) on the actuated joints, from the model ([`joint_pd_gains`]): joint j's
     /// stiffness is its effort limit over `pd_saturation_error` [rad] (the tracking error at which
     /// the PD alone asks the whole effort), at most `I_j pd_max_bandwidth²` [rad/s]; its damping
-    /// `2 ζ √(K_p I_j)` with `ζ = pd_damping_ratio` and `I_j` the joint's reflected inertia.
+    /// `2 ζ √(K_p J_j)` with `ζ = pd_damping_ratio` and `J_j` the drive's reflected inertia.
     pub pd_saturation_error: f64,
     pub pd_max_bandwidth: f64,
     pub pd_damping_ratio: f64,
+    /// Cut-off [Hz] of the first-order low-pass on the measured joint velocity of the PD's
+    /// damping term, as a drive filters its encoder's difference; 0: unfiltered.
+    pub pd_velocity_cutoff: f64,
     /// One stiffness and one damping for every joint instead of the model's (optional).
     pub pd_kp: Option<f64>,
     pub pd_kd: Option<f64>,
@@ -91,11 +94,17 @@ pub const PD_SATURATION_ERROR: f64 = 0.04;
 pub const PD_MAX_BANDWIDTH: f64 = 150.0;
 /// Default damping ratio of the joint PD.
 pub const PD_DAMPING_RATIO: f64 = 0.7;
+/// Default [`PassiveSettings::pd_velocity_cutoff`] [Hz].
+pub const PD_VELOCITY_CUTOFF: f64 = 0.0;
 
 /// Joint PD gains (2.46) from the model, in actuated order. `I_j = M_jj(q = 0)` is the joint's
 /// reflected inertia (CRBA: the actuator's armature, [`exo_model::model::Joint::armature`], plus
 /// the composite inertia of the bodies the joint moves);
-/// `K_p = min(effort_j / pd_saturation_error, I_j pd_max_bandwidth²)`, `K_d = 2 ζ √(K_p I_j)`.
+/// `K_p = min(effort_j / pd_saturation_error, I_j pd_max_bandwidth²)`, `K_d = 2 ζ √(K_p J_j)` with
+/// `J_j` the drive's reflected inertia alone (the armature; `I_j` for a joint without one): the
+/// part of the joint's inertia present in every phase, where the link side ranges from a swing
+/// foot's 0.05 to a stance ankle's 122 kg m². Damping on the whole `I_j` (10 kg m² at a hip)
+/// tracked the foot-rolling gait worse (docs/passive-controller.md).
 /// `pd_kp` / `pd_kd`, when set, replace the stiffness / damping of every joint.
 pub fn joint_pd_gains(model: &Model, s: &PassiveSettings) -> (Vec<f64>, Vec<f64>) {
     let mut data = Data::new(model);
@@ -106,10 +115,17 @@ pub fn joint_pd_gains(model: &Model, s: &PassiveSettings) -> (Vec<f64>, Vec<f64>
             let i = m[(j.idx, j.idx)];
             let w = s.pd_max_bandwidth;
             let kp = s.pd_kp.unwrap_or((j.limits.effort / s.pd_saturation_error).min(i * w * w));
-            let kd = s.pd_kd.unwrap_or(2.0 * s.pd_damping_ratio * (kp * i).sqrt());
+            let id = if j.armature > 0.0 { j.armature } else { i };
+            let kd = s.pd_kd.unwrap_or(2.0 * s.pd_damping_ratio * (kp * id).sqrt());
             (kp, kd)
         })
         .unzip()
+}
+
+/// Gain `α = dt / (dt + 1/(2π f_c))` of the first-order low-pass `y += α (x − y)` sampled at
+/// `dt` (backward Euler of `ẏ = 2π f_c (x − y)`); 1 (no filter) for `f_c = 0`.
+pub fn velocity_filter_gain(cutoff_hz: f64, dt: f64) -> f64 {
+    if cutoff_hz > 0.0 { dt / (dt + 1.0 / (2.0 * std::f64::consts::PI * cutoff_hz)) } else { 1.0 }
 }
 
 impl Default for PassiveSettings {
@@ -133,6 +149,7 @@ impl Default for PassiveSettings {
             pd_saturation_error: PD_SATURATION_ERROR,
             pd_max_bandwidth: PD_MAX_BANDWIDTH,
             pd_damping_ratio: PD_DAMPING_RATIO,
+            pd_velocity_cutoff: PD_VELOCITY_CUTOFF,
             pd_kp: None,
             pd_kd: None,
             feedforward: true,
@@ -179,6 +196,7 @@ impl PassiveSettings {
             ("pd_saturation_error", self.pd_saturation_error),
             ("pd_max_bandwidth", self.pd_max_bandwidth),
             ("pd_damping_ratio", self.pd_damping_ratio),
+            ("pd_velocity_cutoff", self.pd_velocity_cutoff),
             ("pd_kp", self.pd_kp.unwrap_or(0.0)),
             ("pd_kd", self.pd_kd.unwrap_or(0.0)),
             ("target_leak", self.target_leak),
@@ -348,6 +366,8 @@ pub struct PassiveController {
     /// Joint PD gains (2.46) in actuated order ([`joint_pd_gains`]).
     kp: Vec<f64>,
     kd: Vec<f64>,
+    /// The measured joint velocities low-passed for the PD's damping (`pd_velocity_cutoff`).
+    v_filtered: Vec<f64>,
     /// Integrated deviation of the joint targets from the nominal joints.
     dev_q: Vec<f64>,
     dev_v: Vec<f64>,
@@ -402,6 +422,7 @@ impl PassiveController {
         Ok(PassiveController {
             kp,
             kd,
+            v_filtered: vec![0.0; nu],
             model: model.clone(),
             settings,
             data: Data::new(model),
@@ -731,9 +752,11 @@ impl PassiveController {
             for (k, &j) in self.actuated.iter().enumerate() {
                 self.dev_q[k] = m.q[j] - r.q[j];
                 self.dev_v[k] = m.v[j] - r.v[j];
+                self.v_filtered[k] = m.v[j];
             }
             self.started = true;
         }
+        let alpha = velocity_filter_gain(s.pd_velocity_cutoff, s.dt);
         let keep = if s.target_leak > 0.0 { 1.0 - s.dt / s.target_leak } else { 1.0 };
         for (k, &j) in self.actuated.iter().enumerate() {
             self.dev_v[k] = keep * self.dev_v[k] + (qdd[j] - r.a[j]) * s.dt;
@@ -748,11 +771,13 @@ impl PassiveController {
                 self.out.v_target[k] += self.com_dev_v[k];
             }
             let joint = &self.model.joints[self.joint_of[j]];
+            self.v_filtered[k] += alpha * (m.v[j] - self.v_filtered[k]);
             let ff = if s.feedforward { r.tau[k] } else { 0.0 };
             let tau = match swing.and_then(|sw| sw.joints.iter().position(|&x| x == j).map(|i| sw.tau[i])) {
                 Some(t) => t,
                 None => {
-                    ff + self.kp[k] * (self.out.q_target[k] - m.q[j]) + self.kd[k] * (self.out.v_target[k] - m.v[j])
+                    ff + self.kp[k] * (self.out.q_target[k] - m.q[j])
+                        + self.kd[k] * (self.out.v_target[k] - self.v_filtered[k])
                 }
             };
             let lim = joint.limits.effort;

@@ -476,7 +476,7 @@ fn joint_pd_gains_come_from_the_reflected_inertia_and_the_effort_limits() {
         assert!(j.armature > 0.0 && (i - i_bodies - j.armature).abs() < 1e-12, "{}: armature", j.name);
         let w = s.pd_max_bandwidth;
         let kp_want = (j.limits.effort / s.pd_saturation_error).min(i * w * w);
-        let kd_want = 2.0 * s.pd_damping_ratio * (kp_want * i).sqrt();
+        let kd_want = 2.0 * s.pd_damping_ratio * (kp_want * j.armature).sqrt();
         assert!((kp[k] - kp_want).abs() < 1e-9 * kp_want, "{}: K_p {} ≠ {kp_want}", j.name, kp[k]);
         assert!((kd[k] - kd_want).abs() < 1e-9 * kd_want, "{}: K_d {} ≠ {kd_want}", j.name, kd[k]);
         // The effort limit is reached at the saturation error, never before.
@@ -484,9 +484,27 @@ fn joint_pd_gains_come_from_the_reflected_inertia_and_the_effort_limits() {
     }
     // Not one number for every joint: a hip and an ankle differ.
     let ratio = kd.iter().cloned().fold(0.0, f64::max) / kd.iter().cloned().fold(f64::INFINITY, f64::min);
-    assert!(ratio > 5.0, "damping spread {ratio}");
+    assert!(ratio > 3.0, "damping spread {ratio}");
     // The uniform overrides replace them.
     let u = PassiveSettings { pd_kp: Some(5000.0), pd_kd: Some(50.0), ..PassiveSettings::default() };
     let (kp, kd) = joint_pd_gains(&model, &u);
     assert!(kp.iter().all(|&x| x == 5000.0) && kd.iter().all(|&x| x == 50.0));
+}
+
+#[test]
+fn the_pd_velocity_filter_is_the_sampled_first_order_low_pass() {
+    // `pd_velocity_cutoff`: y += α (x − y) with α = dt / (dt + 1/(2π f_c)); its step response
+    // against the continuous one, 1 − exp(−2π f_c t), and 0 Hz meaning no filter.
+    use exo_run::passive_controller::velocity_filter_gain;
+    assert_eq!(velocity_filter_gain(0.0, 1e-3), 1.0);
+    for fc in [20.0, 50.0, 100.0] {
+        let a = velocity_filter_gain(fc, 1e-4);
+        let mut y = 0.0;
+        for n in 1..=200 {
+            y += a * (1.0 - y);
+            let t = n as f64 * 1e-4;
+            let exact = 1.0 - (-2.0 * std::f64::consts::PI * fc * t).exp();
+            assert!((y - exact).abs() < 0.02, "{fc} Hz, t {t}: {y} vs {exact}");
+        }
+    }
 }

@@ -254,7 +254,7 @@ fn play_tr_with_a_patient_file_reports_each_step() {
 fn the_dcm_feedback_has_authority_under_a_push_and_a_mass_error() {
     // Issue "a stabiliser that stabilises": with (2.18)–(2.19) on, a 200 N / 0.1 s push at 4.6 s
     // is absorbed; with the DCM feedback and the admittance off (gains 0: the CoM correction is
-    // then zero) the same push makes the flat-foot walk fall. Under a 30 % lighter patient the
+    // then zero) the same push makes the flat-foot walk fall. Under a 30 % heavier patient the
     // feedback keeps the CoM measurably closer to its reference.
     use exo_run::passive_controller::PassiveSettings;
     use exo_run::plant::PlantPerturbations;
@@ -275,8 +275,23 @@ fn the_dcm_feedback_has_authority_under_a_push_and_a_mass_error() {
     assert!(!on.fell && on.stopped.is_none(), "{on:?}");
     let without = run(&off, push);
     assert!(without.fell, "without the DCM feedback the push should topple the walk: {without:?}");
-    let light = "[patient]\nmass_scale = 0.7\n";
-    let (on, without) = (run(&PassiveSettings::default(), light), run(&off, light));
+    // A 30 % heavier patient (the patient's share of each body, the exoskeleton's kept: the
+    // robot-only model), measured 1.6 cm with the feedback and 3.6 cm without.
+    let robot = exo_model::load_urdf(
+        &root().join("problems/atalante/atalante_patient_robot.urdf"),
+        exo_model::BaseKind::Floating,
+    )
+    .unwrap();
+    let heavy = |controller: &PassiveSettings| {
+        let settings = PlaySettings {
+            controller: controller.clone(),
+            perturbations: PlantPerturbations::from_toml_str("[patient]\nmass_scale = 1.3\n", "test").unwrap(),
+            robot: Some(robot.clone()),
+            ..PlaySettings::default()
+        };
+        play(art.clone(), "flatfoot.bin", &model, &settings).unwrap()
+    };
+    let (on, without) = (heavy(&PassiveSettings::default()), heavy(&off));
     assert!(!on.fell && !without.fell);
     assert!(
         on.max_com_error_m < 0.8 * without.max_com_error_m,

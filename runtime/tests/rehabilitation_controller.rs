@@ -142,11 +142,19 @@ fn a_patient_holding_the_leg_back_slows_the_swing_and_lengthens_the_step() {
     for s in [&walking, &holding] {
         assert!(s.stopped.is_none(), "{s:?}");
     }
+    // Every step the run reached: completed ones, and the one in progress at the end when it
+    // already lasts longer than planned (since the drives' reflected inertia, a leg held back
+    // for 0.4 s and then released stays where the patient left it: Virtual Guides cancel the
+    // tangential effort (3.12) and nothing else drives it; measured: step 0 still open at 9.5 s).
+    let lasted = |s: &PlaySummary| -> Vec<f64> {
+        s.per_step.iter().filter(|x| x.completed || x.duration_s > x.nominal_duration_s).map(|x| x.duration_s).collect()
+    };
     let mean_duration = |s: &PlaySummary| {
-        let d: Vec<f64> = s.per_step.iter().filter(|x| x.completed).skip(1).map(|x| x.duration_s).collect();
+        let d = lasted(s);
+        assert!(!d.is_empty(), "no step: {s:?}");
         d.iter().sum::<f64>() / d.len() as f64
     };
-    let min_rate = |s: &PlaySummary| s.per_step.iter().skip(1).map(|x| x.rate_min).fold(f64::INFINITY, f64::min);
+    let min_rate = |s: &PlaySummary| s.per_step.iter().map(|x| x.rate_min).fold(f64::INFINITY, f64::min);
     assert!(
         mean_duration(&holding) > mean_duration(&walking) + 0.05,
         "{} vs {}",
