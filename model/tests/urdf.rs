@@ -232,3 +232,40 @@ fn bad_transmissions_are_refused_naming_the_transmission() {
     );
     assert_eq!(parse_urdf(&none, "ok.urdf", BaseKind::Fixed).unwrap().joints[0].armature, 0.0);
 }
+
+/// Mutation fuzzing of the `<transmission>` reader (seeded, so a failure reproduces): bytes of
+/// a valid description deleted, duplicated, replaced by XML metacharacters or digits, and
+/// truncated; every input either loads or is refused with an error naming the file, never
+/// panics, and a loaded one has finite, non-negative armatures.
+#[test]
+fn mutated_transmissions_never_panic() {
+    let base = common::biped_urdf();
+    let start = base.find("<transmission").unwrap();
+    let mut rng = common::Rng::new(11);
+    let alphabet = b"<>/=\"' -.e0123456789:&;x";
+    for case in 0..3000 {
+        let mut t = base.as_bytes().to_vec();
+        for _ in 0..1 + case % 4 {
+            if t.len() <= start + 1 {
+                break;
+            }
+            let span = t.len() - start;
+            let at = start + ((rng.uniform() * span as f64) as usize).min(span - 1);
+            match (rng.uniform() * 4.0) as usize {
+                0 => {
+                    t.remove(at);
+                }
+                1 => t.insert(at, t[at]),
+                2 => t[at] = alphabet[((rng.uniform() * alphabet.len() as f64) as usize).min(alphabet.len() - 1)],
+                _ => t.truncate(at),
+            }
+        }
+        let text = String::from_utf8_lossy(&t);
+        let result = std::panic::catch_unwind(|| parse_urdf(&text, "fuzz.urdf", BaseKind::Floating));
+        match result {
+            Err(_) => panic!("case {case} panicked on:\n{}", &text[start.min(text.len())..]),
+            Ok(Ok(m)) => assert!(m.joints.iter().all(|j| j.armature.is_finite() && j.armature >= 0.0)),
+            Ok(Err(e)) => assert!(e.to_string().starts_with("fuzz.urdf: "), "{e}"),
+        }
+    }
+}
