@@ -144,8 +144,8 @@ fn a_patient_holding_the_leg_back_slows_the_swing_and_lengthens_the_step() {
     }
     // Every step the run reached: completed ones, and the one in progress at the end when it
     // already lasts longer than planned (since the drives' reflected inertia, a leg held back
-    // for 0.4 s and then released stays where the patient left it: Virtual Guides cancel the
-    // tangential effort (3.12) and nothing else drives it; measured: step 0 still open at 9.5 s).
+    // for 0.4 s does not resume under `tr`: step 0 still open at 9.5 s; not yet understood,
+    // docs/rehabilitation-controller.md).
     let lasted = |s: &PlaySummary| -> Vec<f64> {
         s.per_step.iter().filter(|x| x.completed || x.duration_s > x.nominal_duration_s).map(|x| x.duration_s).collect()
     };
