@@ -576,20 +576,35 @@ fn write_into_a_missing_directory_is_an_io_error() {
 #[test]
 fn write_into_a_read_only_directory_is_an_io_error() {
     use std::os::unix::fs::PermissionsExt;
+    // A target whose parent is a regular file cannot be created by anyone, root included
+    // (ENOTDIR): this part runs everywhere, CI's root user included.
     let dir = TempDir::new("readonly");
-    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o555)).unwrap();
-    // Root ignores directory permissions: then there is nothing to test.
-    let probe = dir.path().join("probe");
-    if std::fs::write(&probe, b"").is_ok() {
-        let _ = std::fs::remove_file(&probe);
-        std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
-        eprintln!("skipped: the directory is writable despite mode 0555 (running as root)");
-        return;
-    }
-    let err = hs().write(dir.path().join("t.exotraj")).unwrap_err();
-    std::fs::set_permissions(dir.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, b"not a directory").unwrap();
+    let under = file.join("t.exotraj");
+    let err = hs().write(&under).unwrap_err();
     assert!(matches!(err, ArtifactError::Io { .. }), "{err}");
-    assert!(dir.entries().is_empty());
+    assert!(err.to_string().contains("a_file/t.exotraj"), "the error names the target: {err}");
+    assert_eq!(dir.entries(), vec!["a_file".to_string()], "nothing left beside the file");
+    assert_eq!(std::fs::read(&file).unwrap(), b"not a directory", "the file is untouched");
+    // Mode 0555: refused to an ordinary user. Root ignores directory permissions, so the
+    // probe tells which case this is, and the root case asserts that the write then succeeds
+    // (the writer does not refuse on its own what the system allows).
+    let ro = TempDir::new("readonly_mode");
+    std::fs::set_permissions(ro.path(), std::fs::Permissions::from_mode(0o555)).unwrap();
+    let probe = ro.path().join("probe");
+    let privileged = std::fs::write(&probe, b"").is_ok();
+    let _ = std::fs::remove_file(&probe);
+    let result = hs().write(ro.path().join("t.exotraj"));
+    std::fs::set_permissions(ro.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    if privileged {
+        result.expect("root may write into a 0555 directory");
+        assert_eq!(ro.entries(), vec!["t.exotraj".to_string()], "only the target, no temporary file");
+    } else {
+        let err = result.unwrap_err();
+        assert!(matches!(err, ArtifactError::Io { .. }), "{err}");
+        assert!(ro.entries().is_empty());
+    }
 }
 
 #[test]

@@ -262,22 +262,38 @@ fn a_torque_changed_by_50_nm_at_a_knot_breaks_the_dynamics() {
     }
 }
 
-#[test]
-fn a_tangential_force_outside_the_pyramid_breaks_friction() {
+/// A tangential force of `ratio · f_z` on component `axis` (0 = x, 1 = y) of the left foot's
+/// force at every knot.
+fn tangential(axis: usize, ratio: f64) -> Artifact {
     let mut art = standing(&standing_toml(), &urdf(), &q_stand(), &no_change);
-    // μ/√2 ≈ 0.495 < 0.6: outside the pyramid, inside the cone (μ = 0.7).
     for k in &mut art.knots {
-        k.wrenches[0][0] = 0.6 * k.wrenches[0][2];
+        k.wrenches[0][axis] = ratio * k.wrenches[0][2];
     }
-    let r = check(&art, &CheckSettings::default()).unwrap();
-    let fails = failing(&r);
-    assert!(fails.contains("friction"), "{}", r.to_text());
-    // The unbalanced force breaks the dynamics too, and nothing else.
-    assert_eq!(fails, set(&["friction", "dynamics", "dynamics_knots"]), "{}", r.to_text());
-    let f = r.family("friction").unwrap();
-    let fz = art.knots[0].wrenches[0][2];
-    let expected = (0.6 - 0.7 / 2f64.sqrt()) * fz;
-    assert!((f.max - expected).abs() < 1e-6 * fz, "{} vs {expected}", f.max);
+    art
+}
+
+#[test]
+fn a_tangential_force_outside_the_pyramid_breaks_friction_on_each_component_and_sign() {
+    // μ/√2 ≈ 0.495 < 0.6: outside the pyramid, inside the cone (μ = 0.7). Each of f_x and f_y,
+    // of either sign, must break it alone: the pyramid bounds |f_x| and |f_y| separately.
+    for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
+        let art = tangential(axis, 0.6 * sign);
+        let r = check(&art, &CheckSettings::default()).unwrap();
+        let fails = failing(&r);
+        // The unbalanced force breaks the dynamics too, and nothing else.
+        assert_eq!(fails, set(&["friction", "dynamics", "dynamics_knots"]), "axis {axis} {sign}: {}", r.to_text());
+        let f = r.family("friction").unwrap();
+        let fz = art.knots[0].wrenches[0][2];
+        let expected = (0.6 - 0.7 / 2f64.sqrt()) * fz;
+        assert!((f.max - expected).abs() < 1e-9 * fz, "axis {axis} {sign}: {} vs {expected}", f.max);
+    }
+    // Just inside the pyramid on either component: friction holds (its margin is the distance).
+    for axis in 0..2 {
+        let art = tangential(axis, 0.49);
+        let r = check(&art, &CheckSettings::default()).unwrap();
+        let f = r.family("friction").unwrap();
+        assert!(f.max <= 0.0, "axis {axis}: {}", r.to_text());
+    }
 }
 
 #[test]
@@ -299,6 +315,41 @@ fn a_cop_outside_the_shrunk_sole_breaks_the_cop_family_only() {
     // the right foot's moves to about −18 cm, 9 cm beyond the 9 cm bound.
     assert!(f.max > 0.05 && f.max < 0.12, "{}", r.to_text());
     assert!(f.detail.contains("CoP x"), "{}", f.detail);
+}
+
+#[test]
+fn a_lateral_cop_outside_the_shrunk_sole_breaks_the_cop_family_on_y() {
+    let (toml, urdf) = (standing_toml(), urdf());
+    let pb = problem(&toml, &urdf);
+    // Opposite rolling moments: no net wrench, each foot's CoP 12 cm sideways from its sole
+    // origin (the standing split keeps it on the origin's line), beyond the shrunk half-width.
+    let shift = |w: &mut [[f64; 6]]| {
+        let m = 0.12 * w[0][2];
+        w[0][3] += m;
+        w[1][3] -= 0.12 * w[1][2];
+    };
+    let art = standing(&toml, &urdf, &q_stand(), &shift);
+    let r = check(&art, &CheckSettings::default()).unwrap();
+    assert_eq!(failing(&r), set(&["cop"]), "{}", r.to_text());
+    let f = r.family("cop").unwrap();
+    let half = pb.feet[0].width / 2.0 - pb.spec.contact.cop_margin[1];
+    assert!((f.max - (0.12 - half)).abs() < 1e-9, "{} vs {}: {}", f.max, 0.12 - half, r.to_text());
+    assert!(f.detail.contains("CoP y"), "{}", f.detail);
+}
+
+#[test]
+fn the_whole_robot_moved_5_mm_along_x_or_y_breaks_contact_position_on_that_axis_only() {
+    let (toml, urdf) = (standing_toml(), urdf());
+    for (axis, name) in [(0, "x"), (1, "y")] {
+        let mut q = q_stand();
+        q[axis] += 0.005;
+        let art = standing(&toml, &urdf, &q, &no_change);
+        let r = check(&art, &CheckSettings::default()).unwrap();
+        assert_eq!(failing(&r), set(&["contact_position"]), "axis {name}: {}", r.to_text());
+        let f = r.family("contact_position").unwrap();
+        assert!((f.max - 0.005).abs() < 1e-9, "axis {name}: {}", f.max);
+        assert!(f.detail.ends_with(&format!("sole {name}")), "axis {name}: {}", f.detail);
+    }
 }
 
 #[test]

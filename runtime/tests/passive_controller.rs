@@ -75,7 +75,11 @@ fn on_the_nominal_state_sot1_returns_the_nominal_acceleration() {
     // p^d = p*, c̈^d = c̈*, zero feet and back errors.
     let (art, model) = flatfoot();
     let (worst, touchdown) = nominal_state_check(&art, &model, "flatfoot.bin");
-    assert!(worst < 0.05 && touchdown < 0.05, "largest |q̈ − a*| {worst}, at touchdown {touchdown}");
+    eprintln!("flatfoot: largest |q̈ − a*| {worst}, at touchdown {touchdown}");
+    // What the mathematics promises: a* meets every task exactly, so q̈ = a* up to the
+    // artifact's own feasibility (Ipopt's tolerance on the collocation constraints) and the
+    // SoT QPs' termination tolerances. Measured 5.2e-8 rad/s² (1e-10 at touchdown).
+    assert!(worst < 1e-6 && touchdown < 1e-6, "largest |q̈ − a*| {worst}, at touchdown {touchdown}");
 }
 
 #[test]
@@ -91,7 +95,8 @@ fn on_the_nominal_rolling_feet_sot1_returns_the_nominal_acceleration() {
     let (art, model) = common::footrolling();
     let (worst, touchdown) = nominal_state_check(&art, &model, "footrolling.bin");
     eprintln!("footrolling: largest |q̈ − a*| {worst}, at touchdown {touchdown}");
-    assert!(worst < 0.05, "largest |q̈ − a*| {worst}");
+    // Away from touchdown the same promise holds: measured 3.2e-8 rad/s².
+    assert!(worst < 1e-6, "largest |q̈ − a*| {worst}");
     assert!(touchdown < 60.0, "largest |q̈ − a*| at touchdown {touchdown}");
 }
 
