@@ -297,17 +297,21 @@ pub fn sole_lengths(problem_toml: &str) -> BTreeMap<String, f64> {
     out
 }
 
-/// The embedded model and what the swing-foot figure needs of it.
-struct SoleKinematics {
-    model: Model,
+/// The embedded model and what the swing-foot figure (and the export's
+/// moment transfer, [`crate::export`]) needs of it.
+pub(crate) struct SoleKinematics {
+    pub(crate) model: Model,
     /// Frame id of each of `Artifact::contact_frames`.
-    frames: Vec<usize>,
+    pub(crate) frames: Vec<usize>,
     /// Sole length of each contact frame, `None` when the problem gives none.
-    lengths: Vec<Option<f64>>,
+    pub(crate) lengths: Vec<Option<f64>>,
 }
 
 impl SoleKinematics {
-    fn new(artifact: &Artifact) -> Result<SoleKinematics, String> {
+    /// The embedded URDF with a floating base, checked against the
+    /// artifact: same nq, nv and coordinate names, every contact frame a
+    /// model frame; sole lengths from the embedded problem ([`sole_lengths`]).
+    pub(crate) fn new(artifact: &Artifact) -> Result<SoleKinematics, String> {
         let model =
             parse_urdf(&artifact.model_urdf, "<artifact model URDF>", BaseKind::Floating).map_err(|e| e.to_string())?;
         let (nq, nv) = (artifact.header.nq, artifact.header.nv);
