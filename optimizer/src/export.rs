@@ -10,9 +10,24 @@
 //!
 //! Both carry q, v = q̇, a = q̈ (q = (x, y, z, roll, pitch, yaw, joints…),
 //! thesis (2.1)–(2.2)), the actuated torques τ (2.6), the contact wrenches
-//! (force, and moment about the contact frame origin, world axes; empty
-//! cells when a contact is not active in the row's domain), the CoM c (2.7)
-//! and its derivatives, the CoP p (2.9) and the DCM ξ (2.8).
+//! (empty cells when a contact is not active in the row's domain), the CoM
+//! c (2.7) and its derivatives, the CoP p (2.9) and the DCM ξ (2.8).
+//!
+//! **Contact moments.** Every exported wrench `(f, n)` of a contact frame
+//! (`fx_<frame>` … `nz_<frame>`) is the force and the moment **about the
+//! origin of that frame**, world axes, in every domain: with it, (2.10)
+//! reads `M(q) a + h(q, v) = Sᵀτ + Σ_i J_i(q)ᵀ (f_i, n_i)` with `J_i` the
+//! 6 × nv LocalWorldAligned Jacobian of the named frame (rows linear, then
+//! angular). The artifact itself stores the moment of a heel or toe contact
+//! (foot-rolling gait, thesis §2.2.3) about the centre of the edge
+//! ([`ContactKind::point`]); the export transfers it,
+//! `n_frame = n_point + (p_point − p_frame) × f`, with `p_point − p_frame =
+//! R_frame · point(length)` from the forward kinematics (2.5) of the row's
+//! q (the knot's, or the interpolated sample's) on the URDF embedded in the
+//! artifact, and the sole length of the embedded problem's `[feet.<name>]`
+//! table. Flat contacts act at the frame origin already: their cells are
+//! the stored numbers, bit for bit, and an artifact without edge contacts
+//! needs no model.
 //!
 //! Numbers are written with the shortest decimal representation that parses
 //! back to the same `f64` (exponent notation outside [1e-5, 1e16)). Files are
@@ -23,8 +38,12 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use exo_model::artifact::{Artifact, Sample};
+use exo_model::artifact::{Artifact, ContactKind, Sample};
+use exo_model::spatial::Vec3;
+use exo_model::{Data, forward_kinematics, frame_placement};
 use thiserror::Error;
+
+use crate::plot::SoleKinematics;
 
 /// Name of the knot table.
 pub const KNOTS_CSV: &str = "knots.csv";
@@ -38,20 +57,29 @@ pub const RESAMPLE_PERIOD: f64 = 1e-3;
 pub enum ExportError {
     #[error("{path}: cannot {op}: {source}")]
     Io { path: String, op: &'static str, source: std::io::Error },
+    /// The moments of an edge contact cannot be taken about the contact
+    /// frame origin: the embedded model or sole length is unusable. Nothing
+    /// is written.
+    #[error("{path}: cannot take the contact moments about the contact frame origins: {message}")]
+    Moments { path: String, message: String },
 }
 
 /// Writes [`KNOTS_CSV`] and [`RESAMPLED_CSV`] into `dir` (created if
-/// missing) and returns their paths.
+/// missing) and returns their paths. An artifact with heel or toe contacts
+/// needs its embedded model and sole lengths (module docs); they are
+/// checked before anything is written ([`ExportError::Moments`]).
 pub fn export_csv(artifact: &Artifact, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    let mut transfer = MomentTransfer::new(artifact)
+        .map_err(|message| ExportError::Moments { path: dir.join(KNOTS_CSV).display().to_string(), message })?;
     fs::create_dir_all(dir).map_err(|source| ExportError::Io {
         path: dir.display().to_string(),
         op: "create the output directory",
         source,
     })?;
     let knots = dir.join(KNOTS_CSV);
-    write_atomic(&knots, |w| write_knots(artifact, w))?;
+    write_atomic(&knots, |w| write_knots(artifact, &mut transfer, w))?;
     let resampled = dir.join(RESAMPLED_CSV);
-    write_atomic(&resampled, |w| write_resampled(artifact, w))?;
+    write_atomic(&resampled, |w| write_resampled(artifact, &mut transfer, w))?;
     Ok(vec![knots, resampled])
 }
 
@@ -104,6 +132,80 @@ pub fn resample_times(artifact: &Artifact) -> Vec<f64> {
     ts
 }
 
+/// What the moment transfer of the module docs needs: for every domain
+/// and contact, `None` for a flat contact (moment already about the frame
+/// origin), else the model frame and the contact point in that frame.
+struct MomentTransfer {
+    /// `None` when no domain has an edge contact: no model is needed.
+    kin: Option<(SoleKinematics, Data<f64>)>,
+    shifts: Vec<Vec<Option<(usize, [f64; 3])>>>,
+    buf: Vec<[f64; 6]>,
+}
+
+impl MomentTransfer {
+    fn new(artifact: &Artifact) -> Result<MomentTransfer, String> {
+        let flat = |d: &exo_model::artifact::Domain| d.contacts.iter().all(|c| c.kind == ContactKind::Flat);
+        if artifact.domains.iter().all(flat) {
+            let shifts = artifact.domains.iter().map(|d| vec![None; d.contacts.len()]).collect();
+            return Ok(MomentTransfer { kin: None, shifts, buf: Vec::new() });
+        }
+        let kin = SoleKinematics::new(artifact).map_err(|e| format!("the artifact's embedded model URDF: {e}"))?;
+        let mut shifts = Vec::with_capacity(artifact.domains.len());
+        for d in &artifact.domains {
+            let mut of_domain = Vec::with_capacity(d.contacts.len());
+            for c in &d.contacts {
+                if c.kind == ContactKind::Flat {
+                    of_domain.push(None);
+                    continue;
+                }
+                let i = artifact.contact_frames.iter().position(|f| f == &c.frame).ok_or_else(|| {
+                    format!(
+                        "domain `{}`: contact frame `{}` is not one of the artifact's contact frames",
+                        d.name, c.frame
+                    )
+                })?;
+                let length = kin.lengths[i].ok_or_else(|| {
+                    format!(
+                        "domain `{}`: the {:?} contact of `{}` acts at a sole edge, and the artifact's embedded \
+                         problem has no `[feet.<name>]` table with `frame = \"{}\"` and a positive `length`",
+                        d.name, c.kind, c.frame, c.frame
+                    )
+                })?;
+                of_domain.push(Some((kin.frames[i], c.kind.point(length))));
+            }
+            shifts.push(of_domain);
+        }
+        let data = Data::new(&kin.model);
+        Ok(MomentTransfer { kin: Some((kin, data)), shifts, buf: Vec::new() })
+    }
+
+    /// The wrenches of a row of `domain` at configuration `q`, each moment
+    /// about its contact frame's origin: `n + (p_point − p_frame) × f`,
+    /// `p_point = X_frame(q) · point` (thesis (2.5)); `wrenches` itself when
+    /// every contact of the domain is flat.
+    fn about_frames<'s>(&'s mut self, domain: usize, q: &[f64], wrenches: &'s [[f64; 6]]) -> &'s [[f64; 6]] {
+        let shifts = &self.shifts[domain];
+        let Some((kin, data)) = self.kin.as_mut().filter(|_| shifts.iter().any(Option::is_some)) else {
+            return wrenches;
+        };
+        forward_kinematics(&kin.model, data, q);
+        self.buf.clear();
+        for (w, shift) in wrenches.iter().zip(shifts) {
+            let mut w = *w;
+            if let Some((frame, point)) = shift {
+                let x = frame_placement(&kin.model, data, *frame);
+                let arm = x.act_point(&Vec3(*point)) - x.trans;
+                let m = arm.cross(&Vec3([w[0], w[1], w[2]]));
+                for r in 0..3 {
+                    w[3 + r] += m.0[r];
+                }
+            }
+            self.buf.push(w);
+        }
+        &self.buf
+    }
+}
+
 /// Formats a number so that it parses back bit-exactly.
 pub fn number(x: f64) -> String {
     let a = x.abs();
@@ -151,7 +253,7 @@ fn write_line(w: &mut dyn Write, cells: &[String]) -> std::io::Result<()> {
     w.write_all(b"\n")
 }
 
-fn write_knots(artifact: &Artifact, w: &mut dyn Write) -> std::io::Result<()> {
+fn write_knots(artifact: &Artifact, transfer: &mut MomentTransfer, w: &mut dyn Write) -> std::io::Result<()> {
     let header: Vec<String> = knot_columns(artifact).iter().map(|c| text(c)).collect();
     write_line(w, &header)?;
     let mut line = Vec::with_capacity(header.len());
@@ -167,7 +269,7 @@ fn write_knots(artifact: &Artifact, w: &mut dyn Write) -> std::io::Result<()> {
             v: &k.v,
             a: &k.a,
             tau: &k.tau,
-            wrenches: &k.wrenches,
+            wrenches: transfer.about_frames(domain, &k.q, &k.wrenches),
             com: [&k.com, &k.com_vel, &k.com_acc],
             cop: &k.cop,
             dcm: &k.dcm,
@@ -178,7 +280,7 @@ fn write_knots(artifact: &Artifact, w: &mut dyn Write) -> std::io::Result<()> {
     Ok(())
 }
 
-fn write_resampled(artifact: &Artifact, w: &mut dyn Write) -> std::io::Result<()> {
+fn write_resampled(artifact: &Artifact, transfer: &mut MomentTransfer, w: &mut dyn Write) -> std::io::Result<()> {
     let header: Vec<String> = resampled_columns(artifact).iter().map(|c| text(c)).collect();
     write_line(w, &header)?;
     let mut line = Vec::with_capacity(header.len());
@@ -194,7 +296,7 @@ fn write_resampled(artifact: &Artifact, w: &mut dyn Write) -> std::io::Result<()
             v: &s.v,
             a: &s.a,
             tau: &s.tau,
-            wrenches: &s.wrenches,
+            wrenches: transfer.about_frames(s.domain, &s.q, &s.wrenches),
             com: [&s.com, &s.com_vel, &s.com_acc],
             cop: &s.cop,
             dcm: &s.dcm,
