@@ -132,13 +132,17 @@ pub fn resample_times(artifact: &Artifact) -> Vec<f64> {
     ts
 }
 
+/// An edge contact: its frame in the model, and the contact point in that
+/// frame ([`ContactKind::point`]).
+type EdgePoint = (usize, [f64; 3]);
+
 /// What the moment transfer of the module docs needs: for every domain
 /// and contact, `None` for a flat contact (moment already about the frame
-/// origin), else the model frame and the contact point in that frame.
+/// origin), else its [`EdgePoint`].
 struct MomentTransfer {
     /// `None` when no domain has an edge contact: no model is needed.
     kin: Option<(SoleKinematics, Data<f64>)>,
-    shifts: Vec<Vec<Option<(usize, [f64; 3])>>>,
+    shifts: Vec<Vec<Option<EdgePoint>>>,
     buf: Vec<[f64; 6]>,
 }
 
