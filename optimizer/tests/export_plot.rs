@@ -1,5 +1,7 @@
 //! `exo-opt export` and `exo-opt plot` on synthetic artifacts: the CSV
-//! tables of `docs/export.md` and the PNG figures.
+//! tables of `docs/export.md` and the PNG figures; and on the committed
+//! gaits (`generated/*.bin`): the contact dynamics (2.10) rebuilt from the
+//! exported columns alone.
 
 use std::path::{Path, PathBuf};
 
@@ -420,4 +422,345 @@ fn a_rolling_swing_is_drawn_with_its_toe_off_and_heel_strike() {
     assert_eq!(swing_span(&rolling, 5, "left_sole"), (4, 5));
     let flat = Artifact::read(root.join("generated/flatfoot.bin")).unwrap();
     assert_eq!(swing_span(&flat, 2, "right_sole"), (2, 2));
+}
+
+// ------------------------------------------- (2.10) rebuilt from the CSV alone
+
+/// The exported columns of one contact frame: its name, its frame in the
+/// model, and the indices of `fx_` … `nz_`.
+struct FrameColumns {
+    name: String,
+    frame: exo_model::FrameId,
+    cols: [usize; 6],
+}
+
+/// What (2.10) needs of a CSV table: the model the artifact embeds, and for
+/// every model coordinate the columns of q, v, a (and τ when actuated).
+struct Columns {
+    model: exo_model::Model,
+    q: Vec<usize>,
+    v: Vec<usize>,
+    a: Vec<usize>,
+    /// (index in v, column of τ) of the actuated coordinates.
+    tau: Vec<(usize, usize)>,
+    frames: Vec<FrameColumns>,
+}
+
+impl Columns {
+    /// Resolves the columns by name only: `q_<joint>`, …, `tau_<joint>` for
+    /// every model joint, `fx_<frame>` … for every frame with such columns.
+    fn new(urdf: &str, header: &[String]) -> Columns {
+        let model = parse_urdf(urdf, "embedded", BaseKind::Floating).unwrap();
+        let col = |name: &str| header.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column `{name}`"));
+        let nv = model.nv();
+        let (mut q, mut v, mut a) = (vec![0; nv], vec![0; nv], vec![0; nv]);
+        let mut tau = Vec::new();
+        for j in &model.joints {
+            q[j.idx] = col(&format!("q_{}", j.name));
+            v[j.idx] = col(&format!("v_{}", j.name));
+            a[j.idx] = col(&format!("a_{}", j.name));
+            if !j.is_base {
+                tau.push((j.idx, col(&format!("tau_{}", j.name))));
+            }
+        }
+        let frames = header
+            .iter()
+            .filter_map(|c| c.strip_prefix("fx_"))
+            .map(|name| FrameColumns {
+                name: name.to_string(),
+                frame: model.frame_id(name).unwrap_or_else(|| panic!("no model frame `{name}`")),
+                cols: ["fx", "fy", "fz", "nx", "ny", "nz"].map(|w| col(&format!("{w}_{name}"))),
+            })
+            .collect();
+        Columns { model, q, v, a, tau, frames }
+    }
+
+    /// M(q) a + h(q, v) − Sᵀτ − Σ_f J_f(q)ᵀ w_f (thesis (2.10)) from the
+    /// cells of `row` alone, J_f the 6 × nv LocalWorldAligned Jacobian of
+    /// the frame named by the columns (rows linear, then angular: the order
+    /// of `fx` … `nz`); frames with empty cells are not in contact.
+    /// `moments` overrides the moment cells of a frame (by index in
+    /// `frames`), to show what a moment about another point would give.
+    fn residual(
+        &self,
+        data: &mut exo_model::Data<f64>,
+        row: &[String],
+        moments: &dyn Fn(usize) -> Option<[f64; 3]>,
+    ) -> Vec<f64> {
+        let m = &self.model;
+        let cells = |cols: &[usize]| cols.iter().map(|&c| num(&row[c])).collect::<Vec<f64>>();
+        let (q, v, a) = (cells(&self.q), cells(&self.v), cells(&self.a));
+        let mass = exo_model::crba(m, data, &q).clone();
+        let h = exo_model::nonlinear_effects(m, data, &q, &v).clone();
+        let mut r: Vec<f64> =
+            (0..m.nv()).map(|i| (0..m.nv()).map(|j| mass[(i, j)] * a[j]).sum::<f64>() + h[i]).collect();
+        for &(iv, c) in &self.tau {
+            r[iv] -= num(&row[c]);
+        }
+        exo_model::forward_kinematics(m, data, &q);
+        for (k, f) in self.frames.iter().enumerate() {
+            if row[f.cols[0]].is_empty() {
+                assert!(f.cols.iter().all(|&c| row[c].is_empty()), "frame {}: partly empty wrench", f.name);
+                continue;
+            }
+            let mut w: Vec<f64> = cells(&f.cols);
+            if let Some(n) = moments(k) {
+                w[3..].copy_from_slice(&n);
+            }
+            let jac = exo_model::frame_jacobian(m, data, f.frame, exo_model::ReferenceFrame::LocalWorldAligned);
+            for (i, ri) in r.iter_mut().enumerate() {
+                *ri -= (0..6).map(|s| jac[(s, i)] * w[s]).sum::<f64>();
+            }
+        }
+        r
+    }
+}
+
+/// The same residual from the artifact in memory, with the transcription's
+/// and `exo-opt check`'s convention: each wrench as stored, applied by RNEA
+/// at the contact point's frame (the sole origin, or the heel / toe edge
+/// frame the problem adds), RNEA(q, v, a, f) − Sᵀτ.
+struct InMemory {
+    pb: exo_opt::problem::Problem,
+    data: exo_model::Data<f64>,
+}
+
+impl InMemory {
+    fn new(a: &Artifact) -> InMemory {
+        let pb = exo_opt::problem::Problem::from_texts(
+            a.problem_toml.clone(),
+            a.model_urdf.clone(),
+            Path::new("problem"),
+            Path::new("model"),
+        )
+        .unwrap();
+        let data = exo_model::Data::new(&pb.model);
+        InMemory { pb, data }
+    }
+
+    /// At `x` = (q, v, a, τ) of a row of `domain`, whose stored wrenches
+    /// are `wrenches`.
+    fn residual(&mut self, a: &Artifact, domain: usize, x: [&[f64]; 4], wrenches: &[[f64; 6]]) -> Vec<f64> {
+        use exo_model::ExternalWrench;
+        use exo_model::spatial::{Force, Vec3};
+        let [q, v, acc, tau] = x;
+        let pb = &self.pb;
+        let fext: Vec<ExternalWrench<f64>> = a.domains[domain]
+            .contacts
+            .iter()
+            .zip(wrenches)
+            .map(|(c, w)| {
+                let foot = pb.feet.iter().find(|f| pb.model.frames[f.frame].name == c.frame).unwrap();
+                let edge = exo_opt::problem::Edge::of_kind(c.kind).unwrap();
+                ExternalWrench {
+                    frame: foot.edge_frame(edge),
+                    wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
+                }
+            })
+            .collect();
+        let mut r: Vec<f64> = exo_model::rnea(&pb.model, &mut self.data, q, v, acc, &fext).iter().copied().collect();
+        for (i, &iv) in a.actuated.iter().enumerate() {
+            r[iv] -= tau[i];
+        }
+        r
+    }
+}
+
+/// max |x_i|, NaN if any x_i is.
+fn inf_norm(x: &[f64]) -> f64 {
+    x.iter().fold(0.0, |m: f64, e| if m.is_nan() || e.is_nan() { f64::NAN } else { m.max(e.abs()) })
+}
+
+fn committed(name: &str) -> Artifact {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../generated").join(name);
+    Artifact::read(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Largest |(2.10) residual| at the knots of `gait`, rebuilt from its
+/// `knots.csv` alone, per domain; checks along the way that it is the
+/// residual of the artifact's own wrenches at their contact points (to
+/// 1e-9 N, N·m), and that flat contacts' cells are the stored numbers.
+fn knot_residuals_from_csv(gait: &str) -> Vec<(String, f64)> {
+    let a = committed(gait);
+    let dir = TempDir::new(&format!("dyn-{gait}"));
+    let written = export_csv(&a, dir.path()).unwrap();
+    let (header, rows) = read_csv(&written[0]);
+    assert_eq!(rows.len(), a.knots.len());
+    let cols = Columns::new(&a.model_urdf, &header);
+    let mut data = exo_model::Data::new(&cols.model);
+    let mut mem = InMemory::new(&a);
+    let mut worst: Vec<(String, f64)> = a.domains.iter().map(|d| (d.name.clone(), f64::NAN)).collect();
+    let mut max_gap = 0.0f64;
+    for (i, (row, k)) in rows.iter().zip(&a.knots).enumerate() {
+        let d = k.domain as usize;
+        assert_eq!(row[1], a.domains[d].name);
+        let r = cols.residual(&mut data, row, &|_| None);
+        let r_mem = mem.residual(&a, d, [&k.q, &k.v, &k.a, &k.tau], &k.wrenches);
+        let gap = inf_norm(&r.iter().zip(&r_mem).map(|(x, y)| x - y).collect::<Vec<_>>());
+        max_gap = max_gap.max(gap);
+        assert!(gap <= 1e-9, "{gait} knot {i} ({}): the CSV's (2.10) differs from the artifact's by {gap:e}", row[1]);
+        for (c, w) in a.domains[d].contacts.iter().zip(&k.wrenches) {
+            let f = cols.frames.iter().find(|f| f.name == c.frame).unwrap();
+            let n = if c.kind == exo_model::artifact::ContactKind::Flat { 6 } else { 3 };
+            for s in 0..n {
+                assert_eq!(num(&row[f.cols[s]]).to_bits(), w[s].to_bits(), "{gait} knot {i} {} cell {s}", c.frame);
+            }
+        }
+        let e = inf_norm(&r);
+        if worst[d].1.is_nan() || e > worst[d].1 {
+            worst[d].1 = e;
+        }
+    }
+    eprintln!("{gait}: max |(2.10) residual| at the knots, from knots.csv: {worst:?}; from memory: ±{max_gap:e}");
+    assert!(worst.iter().all(|(_, e)| e.is_finite()), "every domain has knot rows: {worst:?}");
+    worst
+}
+
+/// Bound on the (2.10) residual at the knots of the committed artifacts
+/// (N, N·m). At a knot (2.10) is an NLP row, met to the solver's tolerance,
+/// not exactly: measured from knots.csv (max per domain), flatfoot STARTD
+/// 6.9e-7, STARTS 5.7e-6, CS 2.4e-7, STOPS 1.5e-6, STOPD 6.0e-8;
+/// footrolling STARTD 1.5e-8, STARTS 1.9e-6, CD 2.4e-8, CS 5.2e-6, STOPCD
+/// 2.6e-7, STOPS 6.1e-6, STOPD 3.4e-8. So 1e-6 holds in the double
+/// supports only; the bound is the largest, 6.1e-6, rounded up. The exact
+/// part of the check is that this residual is the artifact's own, from its
+/// wrenches at their contact points, to 1e-9 (`knot_residuals_from_csv`).
+/// A moment left about the edge point is off by ~10² N·m in CD and STOPCD
+/// (`rolling_moments_about_the_edge_would_not_satisfy_the_dynamics`).
+const KNOT_DYNAMICS_BOUND: f64 = 1e-5;
+
+/// The bound in the double supports, flat (STARTD, STOPD) or rolling (CD,
+/// STOPCD), where the measured residual is below 3e-7.
+const DOUBLE_SUPPORT_BOUND: f64 = 1e-6;
+
+#[test]
+fn knots_csv_satisfies_the_dynamics_with_the_named_frames_jacobians() {
+    for gait in ["flatfoot.bin", "footrolling.bin"] {
+        let a = committed(gait);
+        for (d, (domain, e)) in knot_residuals_from_csv(gait).into_iter().enumerate() {
+            let double = a.domains[d].contacts.len() == 2;
+            let bound = if double { DOUBLE_SUPPORT_BOUND } else { KNOT_DYNAMICS_BOUND };
+            assert!(e <= bound, "{gait} {domain}: (2.10) residual {e:e} from knots.csv, above {bound:e}");
+        }
+    }
+}
+
+#[test]
+fn rolling_moments_about_the_edge_would_not_satisfy_the_dynamics() {
+    use exo_model::artifact::ContactKind;
+    let a = committed("footrolling.bin");
+    let dir = TempDir::new("dyn-edge");
+    let written = export_csv(&a, dir.path()).unwrap();
+    let (header, rows) = read_csv(&written[0]);
+    let cols = Columns::new(&a.model_urdf, &header);
+    let mut data = exo_model::Data::new(&cols.model);
+    let mut rolling_rows = 0;
+    for name in ["CD", "STOPCD"] {
+        let d = a.domains.iter().position(|d| d.name == name).unwrap();
+        let contacts = &a.domains[d].contacts;
+        let kinds: Vec<ContactKind> = contacts.iter().map(|c| c.kind).collect();
+        assert!(kinds.contains(&ContactKind::HeelEdge) && kinds.contains(&ContactKind::ToeEdge), "{name}: {kinds:?}");
+        // Largest moment transfer over the domain's knots (a foot being
+        // unloaded has f = 0, hence none), smallest wrong residual.
+        let (mut shift, mut wrong) = (0.0f64, f64::INFINITY);
+        for (row, k) in rows.iter().zip(&a.knots).filter(|(_, k)| k.domain as usize == d) {
+            rolling_rows += 1;
+            // The stored moment, about the edge point, where the CSV has it
+            // about the frame origin.
+            let stored = |i: usize| {
+                let c = contacts.iter().position(|c| c.frame == cols.frames[i].name)?;
+                let w = k.wrenches[c];
+                Some([w[3], w[4], w[5]])
+            };
+            for (i, f) in cols.frames.iter().enumerate() {
+                let n = stored(i).unwrap();
+                let diff = (0..3).map(|s| (num(&row[f.cols[3 + s]]) - n[s]).abs()).fold(0.0, f64::max);
+                shift = shift.max(diff);
+            }
+            wrong = wrong.min(inf_norm(&cols.residual(&mut data, row, &stored)));
+        }
+        eprintln!(
+            "{name}: largest |n_frame − n_edge| {shift:.1} N·m, smallest (2.10) residual with n_edge {wrong:.1} N·m"
+        );
+        assert!(shift > 50.0, "{name}: the exported moments are barely moved from the edge ({shift} N·m)");
+        assert!(wrong > 50.0, "{name}: edge moments would satisfy (2.10) too (residual {wrong})");
+    }
+    assert!(rolling_rows > 10);
+}
+
+#[test]
+fn resampled_csv_moments_are_about_the_named_frames_too() {
+    // Between knots (2.10) holds only up to the interpolation error, but the
+    // residual from resampled_1ms.csv must be the artifact's own at the
+    // sample, from its wrenches at their contact points.
+    for gait in ["flatfoot.bin", "footrolling.bin"] {
+        let a = committed(gait);
+        let dir = TempDir::new(&format!("dyn-resampled-{gait}"));
+        let written = export_csv(&a, dir.path()).unwrap();
+        let (header, rows) = read_csv(&written[1]);
+        let cols = Columns::new(&a.model_urdf, &header);
+        let mut data = exo_model::Data::new(&cols.model);
+        let mut mem = InMemory::new(&a);
+        let mut max_gap = 0.0f64;
+        let mut seen = std::collections::BTreeSet::new();
+        for (i, row) in rows.iter().enumerate() {
+            let s = a.sample(num(&row[0]));
+            seen.insert(s.domain);
+            let r = cols.residual(&mut data, row, &|_| None);
+            let r_mem = mem.residual(&a, s.domain, [&s.q, &s.v, &s.a, &s.tau], &s.wrenches);
+            let gap = inf_norm(&r.iter().zip(&r_mem).map(|(x, y)| x - y).collect::<Vec<_>>());
+            assert!(gap <= 1e-9, "{gait} row {i} ({}): (2.10) from the CSV differs by {gap:e}", row[1]);
+            max_gap = max_gap.max(gap);
+        }
+        eprintln!("{gait}: resampled (2.10) residual from the CSV = the artifact's ± {max_gap:e}");
+        assert_eq!(seen.len(), a.domains.len(), "{gait}: every domain sampled");
+    }
+}
+
+#[test]
+fn an_edge_contact_without_a_sole_length_is_an_error_naming_it() {
+    use exo_model::artifact::ContactKind;
+    let mut a = atalante(Transcription::HermiteSimpson, "name = \"no feet table\"\n");
+    let d = a.domains.iter().position(|d| d.contacts.len() == 2).unwrap();
+    a.domains[d].contacts[1].kind = ContactKind::HeelEdge;
+    let frame = a.domains[d].contacts[1].frame.clone();
+    a.validate().unwrap();
+    let dir = TempDir::new("edge-no-length");
+    let out = dir.path().join("csv");
+    let err = export_csv(&a, &out).unwrap_err();
+    assert!(matches!(err, ExportError::Moments { .. }), "{err}");
+    let msg = err.to_string();
+    assert!(msg.contains(&out.join(KNOTS_CSV).display().to_string()), "{msg}");
+    assert!(msg.contains(&format!("frame = \"{frame}\"")) && msg.contains("length"), "{msg}");
+    assert!(!out.exists(), "nothing written");
+
+    // With the sole lengths it exports, and the heel moment is moved to the
+    // frame origin: n + (R (−L/2, 0, 0)) × f, while flat contacts and forces
+    // stay the stored numbers (`check_row` would fail on the moved cells).
+    let mut b = atalante(Transcription::HermiteSimpson, FEET_TOML);
+    b.domains[d].contacts[1].kind = ContactKind::HeelEdge;
+    let written = export_csv(&b, &out).unwrap();
+    let (header, rows) = read_csv(&written[0]);
+    let model = parse_urdf(URDF, "atalante", BaseKind::Floating).unwrap();
+    let mut data = exo_model::Data::new(&model);
+    let fid = model.frame_id(&frame).unwrap();
+    let nx = header.iter().position(|c| c == &format!("nx_{frame}")).unwrap();
+    let mut moved = 0;
+    for (row, k) in rows.iter().zip(&b.knots).filter(|(_, k)| k.domain as usize == d) {
+        exo_model::forward_kinematics(&model, &mut data, &k.q);
+        let x = exo_model::frame_placement(&model, &data, fid);
+        let half = 0.28 / 2.0; // right sole length of FEET_TOML
+        let arm = [-half * x.rot.0[0][0], -half * x.rot.0[1][0], -half * x.rot.0[2][0]];
+        let w = k.wrenches[1];
+        let cross = [arm[1] * w[2] - arm[2] * w[1], arm[2] * w[0] - arm[0] * w[2], arm[0] * w[1] - arm[1] * w[0]];
+        for s in 0..3 {
+            let want = w[3 + s] + cross[s];
+            let got = num(&row[nx + s]);
+            assert!((got - want).abs() <= 1e-12 * (1.0 + want.abs()), "{frame} n[{s}]: {got} ≠ {want}");
+            if (got - w[3 + s]).abs() > 1e-3 {
+                moved += 1;
+            }
+        }
+    }
+    assert!(moved > 0);
 }
