@@ -75,6 +75,13 @@ pub struct PlantSettings {
     /// Sliding friction coefficient of the sole–ground contacts (the floor's and the soles'
     /// are both set to this; MuJoCo takes the maximum). Default 0.7 (`[contact] mu`).
     pub friction: f64,
+    /// Iterations of MuJoCo's noslip solver (`<option noslip_iterations>`), a post-processing of
+    /// the friction forces that removes the slow creep of soft contacts under a tangential load
+    /// below the friction limit. Default 5: without it a stance sole crept 1.8 mm sideways and
+    /// turned 3 mrad in yaw per 1 s step, so that a 10 s walk was fine but the flat-foot walk
+    /// strayed sideways and fell at 96 s (foot-rolling at 124 s); with it the sole stays within
+    /// 0.1 mm and 0.1 mrad over a stance (docs/plant.md). 0 disables it.
+    pub noslip_iterations: usize,
     /// The feet in contact with the ground.
     pub feet: Vec<FootSpec>,
     /// Sole collision geometry. Default a 2 cm box.
@@ -92,6 +99,7 @@ impl PlantSettings {
             timestep: 0.5e-3,
             substeps: 2,
             friction: 0.7,
+            noslip_iterations: 5,
             feet,
             sole: SoleShape::Box { thickness: 0.02 },
             crash_radius: 0.05,
@@ -113,6 +121,9 @@ impl PlantSettings {
         }
         if !(self.friction.is_finite() && self.friction > 0.0) {
             return bad(format!("friction {} must be positive", self.friction));
+        }
+        if self.noslip_iterations > 1000 {
+            return bad(format!("noslip_iterations {} must be at most 1000", self.noslip_iterations));
         }
         if !(self.crash_radius.is_finite() && self.crash_radius >= 0.0) {
             return bad(format!("crash_radius {} must be ≥ 0", self.crash_radius));
@@ -250,7 +261,13 @@ pub fn generate(model: &Model, settings: &PlantSettings) -> Result<String, Plant
         "  <compiler angle=\"radian\" inertiafromgeom=\"false\" balanceinertia=\"false\" boundmass=\"0\" boundinertia=\"0\"/>"
     );
     let g = model.gravity;
-    let _ = writeln!(x, "  <option timestep=\"{}\" gravity=\"{}\"/>", fmt(settings.timestep), fmt3(&g));
+    let _ = writeln!(
+        x,
+        "  <option timestep=\"{}\" gravity=\"{}\" noslip_iterations=\"{}\"/>",
+        fmt(settings.timestep),
+        fmt3(&g),
+        settings.noslip_iterations
+    );
     let _ = writeln!(x, "  <size njmax=\"1000\" nconmax=\"200\"/>");
     let _ = writeln!(x, "  <default>");
     let _ = writeln!(x, "    <geom contype=\"0\" conaffinity=\"1\" condim=\"3\" friction=\"{mu} 0.005 0.0001\"/>");
