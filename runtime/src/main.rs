@@ -23,14 +23,24 @@ struct Cli {
     command: Command,
 }
 
+/// `--duration`: a finite number of seconds in (0, [`exo_run::play::MAX_DURATION_S`]].
+fn walk_duration(text: &str) -> Result<f64, String> {
+    let max = exo_run::play::MAX_DURATION_S;
+    match text.trim().parse::<f64>() {
+        Ok(d) if d.is_finite() && d > 0.0 && d <= max => Ok(d),
+        Ok(d) => Err(format!("{d} s is outside (0, {max}] s (a day at most)")),
+        Err(e) => Err(format!("not a number of seconds ({e}); expected a value in (0, {max}]")),
+    }
+}
+
 /// What `play` and `sweep` walk, on which plant, with which gains.
 #[derive(clap::Args)]
 struct WalkArgs {
     /// Trajectory artifact written by `exo-opt generate`.
     artifact: std::path::PathBuf,
-    /// Walk duration [s]: the start and stop domains once, and the
+    /// Walk duration [s], in (0, 86400]: the start and stop domains once, and the
     /// largest odd number of copies of the cyclic domain that fits.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = walk_duration)]
     duration: f64,
     /// The model simulated (URDF); the artifact must have been solved for
     /// it. Default: the model embedded in the artifact.
@@ -253,7 +263,7 @@ fn bench_tick(
     let origin = path.display().to_string();
     let art = exo_run::play::read_artifact(path, None)?;
     let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
-    let mut settings = exo_run::play::PlaySettings::default();
+    let mut settings = exo_run::play::PlaySettings { keep_tick_times: true, ..Default::default() };
     if controller != ControllerArg::Passive {
         settings.kind = if controller == ControllerArg::Op {
             exo_run::play::ControllerKind::Op
@@ -366,6 +376,7 @@ fn play_setup(
         robot,
         log,
         plots,
+        ..exo_run::play::PlaySettings::default()
     };
     Ok(PlaySetup { origin, artifact, model, settings })
 }
@@ -377,7 +388,19 @@ fn play_command(
     plots: Option<std::path::PathBuf>,
     json: bool,
 ) -> anyhow::Result<bool> {
-    let PlaySetup { origin, artifact: art, model, settings } = play_setup(walk, log.clone(), plots.clone())?;
+    use std::io::IsTerminal;
+    let PlaySetup { origin, artifact: art, model, mut settings } = play_setup(walk, log.clone(), plots.clone())?;
+    // A progress line on a terminal; Ctrl-C stops the walk at the next tick and the log and the
+    // summary are finished as usual (a second Ctrl-C exits at once).
+    settings.progress = std::io::stderr().is_terminal().then_some(true);
+    let interrupt = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = interrupt.clone();
+    ctrlc::set_handler(move || {
+        if flag.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    })?;
+    settings.interrupt = Some(interrupt);
     let s = exo_run::play::play(art, &origin, &model, &settings)?;
     if json {
         println!("{}", serde_json::to_string(&s)?);

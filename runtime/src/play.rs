@@ -44,7 +44,19 @@ pub struct PlaySettings {
     pub log: Option<PathBuf>,
     /// Directory of the PNG plots.
     pub plots: Option<PathBuf>,
+    /// Keep every tick time in [`PlaySummary::tick_times_us`] (for `bench tick`); off, a run
+    /// keeps constant memory whatever its duration.
+    pub keep_tick_times: bool,
+    /// Progress on standard error: `Some(true)` a line rewritten in place (a terminal),
+    /// `Some(false)` a plain line every 10 % of the walk, `None` silent.
+    pub progress: Option<bool>,
+    /// Raised (e.g. by a Ctrl-C handler) to stop the walk at the next tick: the log and the
+    /// summary are finished as for a complete run, with `stopped` saying so.
+    pub interrupt: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
+
+/// The longest walk `play` accepts [s]: a day. Beyond, a typo is more likely than a wish.
+pub const MAX_DURATION_S: f64 = 86_400.0;
 
 impl Default for PlaySettings {
     fn default() -> Self {
@@ -57,6 +69,9 @@ impl Default for PlaySettings {
             robot: None,
             log: None,
             plots: None,
+            keep_tick_times: false,
+            progress: None,
+            interrupt: None,
         }
     }
 }
@@ -112,6 +127,90 @@ impl TickStats {
     }
 }
 
+/// Streaming tick-time statistics: exact count, mean and maximum, and quantiles from a
+/// histogram of fixed, logarithmically spaced bins (allocated once), so that a run of any length
+/// (`--duration 3600`) keeps constant memory. A quantile is the geometric centre of the bin that
+/// holds it: within [`TickHistogram::RELATIVE_RESOLUTION`] / 2 of the exact order statistic for
+/// times in [[`TickHistogram::LOWEST_US`], [`TickHistogram::HIGHEST_US`]] (times outside are
+/// counted in the end bins; the maximum stays exact).
+#[derive(Clone, Debug)]
+pub struct TickHistogram {
+    counts: Vec<u64>,
+    count: u64,
+    sum: f64,
+    max: f64,
+}
+
+impl Default for TickHistogram {
+    fn default() -> TickHistogram {
+        TickHistogram::new()
+    }
+}
+
+impl TickHistogram {
+    /// Lower edge of the first bin [µs].
+    pub const LOWEST_US: f64 = 0.1;
+    /// Upper edge of the last bin [µs] (10 s).
+    pub const HIGHEST_US: f64 = 1e7;
+    /// Ratio of a bin's upper to lower edge, minus one.
+    pub const RELATIVE_RESOLUTION: f64 = 0.01;
+
+    fn bins() -> usize {
+        ((Self::HIGHEST_US / Self::LOWEST_US).ln() / Self::RELATIVE_RESOLUTION.ln_1p()).ceil() as usize
+    }
+
+    pub fn new() -> TickHistogram {
+        TickHistogram { counts: vec![0; Self::bins()], count: 0, sum: 0.0, max: 0.0 }
+    }
+
+    /// Records one tick time [µs]; a non-finite or negative time is counted as 0 in the sum
+    /// and the first bin (it cannot come from a clock, but must not poison the statistics).
+    pub fn record(&mut self, us: f64) {
+        let us = if us.is_finite() && us > 0.0 { us } else { 0.0 };
+        let b = if us <= Self::LOWEST_US {
+            0
+        } else {
+            ((us / Self::LOWEST_US).ln() / Self::RELATIVE_RESOLUTION.ln_1p()) as usize
+        };
+        let last = self.counts.len() - 1;
+        self.counts[b.min(last)] += 1;
+        self.count += 1;
+        self.sum += us;
+        self.max = self.max.max(us);
+    }
+
+    /// Ticks recorded.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The `q`-quantile (0 ≤ q ≤ 1), with the same rank as [`TickStats::of`]: the
+    /// ⌊n q⌋-th smallest (0-based, capped at n − 1). Never above the exact maximum.
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((self.count as f64 * q.clamp(0.0, 1.0)) as u64).min(self.count - 1);
+        let mut seen = 0;
+        for (b, &c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen > rank {
+                let centre = Self::LOWEST_US * (Self::RELATIVE_RESOLUTION.ln_1p() * (b as f64 + 0.5)).exp();
+                return centre.min(self.max);
+            }
+        }
+        self.max
+    }
+
+    /// Mean, 99th percentile and maximum.
+    pub fn stats(&self) -> TickStats {
+        if self.count == 0 {
+            return TickStats::default();
+        }
+        TickStats { mean: self.sum / self.count as f64, p99: self.quantile(0.99), max: self.max }
+    }
+}
+
 /// The outcome of a run, judged on the simulator's ground truth.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct PlaySummary {
@@ -144,7 +243,8 @@ pub struct PlaySummary {
     pub patient: String,
     /// Per single-support step of the rehabilitation controller (empty for `passive`).
     pub per_step: Vec<StepRecord>,
-    /// Duration of every tick [µs] (estimator + controller), for `bench tick`.
+    /// Duration of every tick [µs] (estimator + controller), for `bench tick`; empty unless
+    /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
 }
@@ -227,6 +327,12 @@ pub fn play(
     settings: &PlaySettings,
 ) -> Result<PlaySummary, PlayError> {
     let setup = |e: String| PlayError::Setup(e);
+    if !(settings.duration.is_finite() && settings.duration > 0.0 && settings.duration <= MAX_DURATION_S) {
+        return Err(setup(format!(
+            "--duration {}: must be a finite number of seconds in (0, {MAX_DURATION_S}]",
+            settings.duration
+        )));
+    }
     let feet = feet_of(&artifact, origin)?;
     if let Some(d) = artifact.domains.iter().find(|d| d.contacts.is_empty()) {
         return Err(setup(format!(
@@ -308,7 +414,9 @@ pub fn play(
     let z0 = r.q[2];
     let x0 = plant.q()[0];
     let ticks = (pb.duration() / dt).round() as usize;
-    let mut times = Vec::with_capacity(ticks);
+    let mut times = if settings.keep_tick_times { Vec::with_capacity(ticks) } else { Vec::new() };
+    let mut histogram = TickHistogram::new();
+    let mut last_tick_us;
     let mut s = PlaySummary {
         fell: false,
         fell_at_s: None,
@@ -333,8 +441,29 @@ pub fn play(
     // Per split step, for the view of thesis Fig. 3.19 (with --plots).
     let mut step_series: Vec<StepSeries> = Vec::new();
     let threshold = estimator.settings().contact_threshold;
+    let wall = Instant::now();
+    let mut next_progress = 0.0;
     for i in 0..ticks {
         let t = i as f64 * dt;
+        if let Some(flag) = &settings.interrupt
+            && flag.load(std::sync::atomic::Ordering::Relaxed)
+        {
+            s.stopped = Some(format!("interrupted at t = {t:.3} s"));
+            break;
+        }
+        if let Some(tty) = settings.progress
+            && t >= next_progress
+        {
+            let total = ticks as f64 * dt;
+            let rate = t / wall.elapsed().as_secs_f64().max(1e-9);
+            if tty {
+                eprint!("\r  walked {t:8.1} s of {total:.1} s ({:3.0} %, {rate:5.2}× real time)", 100.0 * t / total);
+                next_progress = t + 1.0;
+            } else {
+                eprintln!("walked {t:.1} s of {total:.1} s ({:.0} %, {rate:.2}× real time)", 100.0 * t / total);
+                next_progress = t + (0.1 * total).max(1.0);
+            }
+        }
         // The passive controller plays the walk at the real time; the split-leg controller keeps
         // its own clock (the nominal time its schedule reached), and `r` is its last reference.
         if matches!(ctl, Controller::Passive(_)) {
@@ -383,7 +512,11 @@ pub fn play(
                 (c.passive().output(), Some(*c.state()))
             }
         };
-        times.push(start.elapsed().as_secs_f64() * 1e6);
+        last_tick_us = start.elapsed().as_secs_f64() * 1e6;
+        histogram.record(last_tick_us);
+        if settings.keep_tick_times {
+            times.push(last_tick_us);
+        }
         s.sot_fallbacks = out.fallbacks;
         s.relaxed_bounds = out.relaxed_bounds_total;
         let tau = out.tau.clone();
@@ -409,6 +542,17 @@ pub fn play(
                     cop_box_y: (lo + m[1], hi - m[1]),
                     ..StepSeries::default()
                 });
+                // Bounded memory: only the series the plot may pick are kept (steps 0 and 1, the
+                // worst finished step so far, the current one).
+                if let Controller::Split(c) = &ctl {
+                    let worst = c
+                        .steps()
+                        .iter()
+                        .filter(|x| x.step != k && x.reference_cop_box_excursion_m > 0.0)
+                        .max_by(|a, b| a.reference_cop_box_excursion_m.total_cmp(&b.reference_cop_box_excursion_m))
+                        .map(|x| x.step);
+                    step_series.retain(|x| x.step <= 1 || x.step == k || Some(x.step) == worst);
+                }
             }
             let st = step_series.last_mut().expect("just pushed");
             st.time.push(t);
@@ -460,7 +604,7 @@ pub fn play(
                     support_foot: support,
                     omega: est.omega,
                 },
-                tick_duration_us: *times.last().unwrap_or(&0.0),
+                tick_duration_us: last_tick_us,
                 virtual_guides: schedule.filter(|st| st.split).map_or(VirtualGuidesRecord::default(), |st| {
                     VirtualGuidesRecord {
                         split: true,
@@ -521,8 +665,11 @@ pub fn play(
             .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
             .count()
     };
+    if settings.progress == Some(true) {
+        eprintln!();
+    }
     s.distance_m = plant.q()[0] - x0;
-    s.tick_us = TickStats::of(&times);
+    s.tick_us = histogram.stats();
     s.tick_times_us = times;
     if let Some(log) = log {
         log.finish().map_err(|e| setup(e.to_string()))?;

@@ -5,9 +5,11 @@
 //! The 1 kHz loop calls [`RunLog::tick`] with a [`TickRecord`] of plain
 //! arrays and slices; the log time and publish time of every message is the
 //! simulated time of the tick (ns). The file is written atomically: messages
-//! go to a temporary file next to the target (`.<name>.<pid>.<n>.tmp`), renamed
+//! go to a file next to the target (`<stem>.partial-<pid>-<n>.mcap`), renamed
 //! onto the target by [`RunLog::finish`]; a log dropped without `finish`
-//! removes its temporary file and leaves the target untouched.
+//! removes that file and leaves the target untouched. A process killed outright
+//! (SIGKILL, power loss) leaves the partial file: an MCAP file without its
+//! summary section, which readers open up to its last complete chunk.
 //!
 //! The reference and measured CoM, CoP and DCM are also kept in memory (13
 //! numbers per tick) and returned by `finish` as a [`BalanceSeries`], which
@@ -238,6 +240,12 @@ pub struct TickRecord<'a> {
 
 /// The reference and measured horizontal CoM, CoP and DCM over the run, for
 /// the figures of [`plots`].
+///
+/// Bounded: at most [`BalanceSeries::MAX_SAMPLES`] samples are kept. When the
+/// series is full, every other sample is dropped and from then on only every
+/// second pushed sample is kept (the stride doubles), so a run of any length
+/// keeps between half and all of `MAX_SAMPLES` evenly spaced samples, and a
+/// 10 s run (10 000 ticks) keeps every tick.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BalanceSeries {
     /// Simulated time of each sample (s).
@@ -246,6 +254,10 @@ pub struct BalanceSeries {
     pub reference: Vec<PlanarBalance>,
     /// Measured samples.
     pub measured: Vec<PlanarBalance>,
+    /// One pushed sample in `stride` is kept (a power of two; 0 before the first push means 1).
+    stride: u64,
+    /// Samples pushed so far.
+    pushed: u64,
 }
 
 /// CoM, CoP and DCM in the horizontal plane (m).
@@ -263,8 +275,40 @@ impl From<&BalanceRecord> for PlanarBalance {
 }
 
 impl BalanceSeries {
-    /// Appends one sample.
+    /// Most samples kept: 50 000 (about 5 MB), 50 s of 1 kHz ticks at full rate; the plots
+    /// draw at most 4000 points of them.
+    pub const MAX_SAMPLES: usize = 50_000;
+
+    /// Appends one sample (or skips it, once the series has been decimated).
     pub fn push(&mut self, time: f64, reference: &BalanceRecord, measured: &BalanceRecord) {
+        let stride = self.stride.max(1);
+        let keep = self.pushed.is_multiple_of(stride);
+        self.pushed += 1;
+        if !keep {
+            return;
+        }
+        if self.time.len() >= Self::MAX_SAMPLES {
+            // Keep the samples at even positions: those at multiples of the doubled stride.
+            let mut k = 0;
+            self.time.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            let mut k = 0;
+            self.reference.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            let mut k = 0;
+            self.measured.retain(|_| {
+                k += 1;
+                k % 2 == 1
+            });
+            self.stride = 2 * stride;
+            if !(self.pushed - 1).is_multiple_of(self.stride) {
+                return;
+            }
+        }
         self.time.push(time);
         self.reference.push(reference.into());
         self.measured.push(measured.into());
@@ -321,14 +365,16 @@ fn shown(path: &Path) -> String {
     path.display().to_string()
 }
 
-/// `.<name>.<pid>.<n>.tmp` next to `path`.
+/// `<stem>.partial-<pid>-<n>.mcap` next to `path`: visible, and with the `.mcap` extension, so
+/// that the log of a killed run is found beside the target and opens in Foxglove as it is.
 fn temp_path(path: &Path) -> Result<PathBuf, RunLogError> {
     let name = path
         .file_name()
         .ok_or_else(|| RunLogError::Config { path: shown(path), message: "the path names no file".into() })?;
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let tmp_name = format!(".{}.{}.{n}.tmp", name.to_string_lossy(), std::process::id());
+    let stem = Path::new(name).file_stem().unwrap_or(name).to_string_lossy().into_owned();
+    let tmp_name = format!("{stem}.partial-{}-{n}.mcap", std::process::id());
     Ok(path.with_file_name(tmp_name))
 }
 

@@ -369,7 +369,7 @@ fn the_file_appears_only_after_finish() {
     assert!(!path.exists());
     let during = listing();
     assert_eq!(during.len(), 1);
-    assert!(during[0].starts_with(".run.mcap.") && during[0].ends_with(".tmp"), "{during:?}");
+    assert!(during[0].starts_with("run.partial-") && during[0].ends_with(".mcap"), "{during:?}");
     log.finish().unwrap();
     assert_eq!(listing(), vec!["run.mcap".to_string()]);
     assert!(mcap::Summary::read(&std::fs::read(&path).unwrap()).unwrap().is_some());
