@@ -21,7 +21,7 @@ pub enum ModelError {
     TwoParents { path: String, link: String, first: String, second: String },
     #[error("{path}: link `{link}`: non-positive mass {mass} in <inertial>")]
     NonPositiveMass { path: String, link: String, mass: f64 },
-    #[error("{path}: link `{link}`: inertia tensor is not positive definite ({detail})")]
+    #[error("{path}: link `{link}`: invalid <inertia> tensor: {detail}")]
     BadInertia { path: String, link: String, detail: String },
     #[error("{path}: joint `{joint}`: {message}")]
     BadJoint { path: String, joint: String, message: String },

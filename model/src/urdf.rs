@@ -4,7 +4,8 @@
 //! joints are merged: the child's inertia is added to its moving ancestor
 //! and the child link stays reachable as a [`Frame`]. Every link is a frame.
 //! `<transmission>` elements give the actuators' reflected inertia
-//! ([`crate::transmission`]).
+//! ([`crate::transmission`]). Point masses and CAD round-off in inertia tensors are
+//! accepted ([`INERTIA_REL_TOL`]).
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -51,13 +52,35 @@ fn pose(o: &urdf_rs::Pose) -> Transform<f64> {
     Transform { rot: Mat3::from_rpy(o.rpy[0], o.rpy[1], o.rpy[2]), trans: Vec3([o.xyz[0], o.xyz[1], o.xyz[2]]) }
 }
 
+/// Principal moments below zero accepted as round-off, relative to the tensor's largest
+/// principal moment (see [`INERTIA_ABS_TOL`]).
+///
+/// CAD exports and hand-rounded values carry errors around the last printed digit; `1e-6`
+/// covers values printed with 7 or more significant digits, and a clamped moment that small
+/// changes no dynamics measurably. Anything more negative is a modelling error.
+pub const INERTIA_REL_TOL: f64 = 1e-6;
+
+/// Absolute floor (kg m²) added to `INERTIA_REL_TOL · max |λ|`: a tensor that is all round-off
+/// (a point mass written as `1e-15`s) is accepted. A 1 g body 1 mm across has 1e-10 kg m².
+pub const INERTIA_ABS_TOL: f64 = 1e-12;
+
+/// The link's spatial inertia at the link frame.
+///
+/// What is checked is what a rigid body can have: mass > 0 and a symmetric rotational inertia
+/// at the CoM whose principal moments λ₁ ≤ λ₂ ≤ λ₃ are ≥ 0 and satisfy the triangle inequality
+/// λ₁ + λ₂ ≥ λ₃, both to `tol = INERTIA_REL_TOL · λ₃ + INERTIA_ABS_TOL`. Positive *semi*-definite
+/// is valid: an all-zero tensor is a point mass (sensor and camera links), and a thin rod has a
+/// zero moment. Principal moments in `[-tol, 0)` are clamped to zero. Only the merged moving
+/// bodies' inertia matters to the algorithms, and a singular mass matrix is reported by
+/// [`crate::forward_dynamics`]. A link without `<inertial>` (mass 0, zero tensor) is a massless
+/// frame; mass 0 with a non-zero tensor, or a negative mass, is refused.
 fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<Inertia<f64>, ModelError> {
     let inertial = &link.inertial;
     let m = inertial.mass.value;
     let i = &inertial.inertia;
-    let t = Mat3([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]]);
-    let all_zero = t.0.iter().flatten().all(|x| *x == 0.0);
-    if !m.is_finite() || t.0.iter().flatten().any(|x| !x.is_finite()) {
+    let t = nalgebra::Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    let all_zero = t.iter().all(|x| *x == 0.0);
+    if !m.is_finite() || t.iter().any(|x| !x.is_finite()) {
         return Err(ModelError::Malformed {
             path: path.to_string(),
             message: format!("link `{}`: non-finite mass or inertia", link.name),
@@ -70,27 +93,37 @@ fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<Inertia<f64>, ModelE
     if m <= 0.0 {
         return Err(ModelError::NonPositiveMass { path: path.to_string(), link: link.name.clone(), mass: m });
     }
-    // Sylvester's criterion on the leading minors.
-    let d1 = t.0[0][0];
-    let d2 = t.0[0][0] * t.0[1][1] - t.0[0][1] * t.0[1][0];
-    let d3 = det3(&t);
-    if d1 <= 0.0 || d2 <= 0.0 || d3 <= 0.0 {
-        return Err(ModelError::BadInertia {
-            path: path.to_string(),
-            link: link.name.clone(),
-            detail: format!("leading minors {d1:.3e}, {d2:.3e}, {d3:.3e}"),
-        });
+    let eig = t.symmetric_eigen();
+    let mut moments = [eig.eigenvalues[0], eig.eigenvalues[1], eig.eigenvalues[2]];
+    moments.sort_by(f64::total_cmp);
+    let [a, b, c] = moments;
+    let tol = INERTIA_REL_TOL * a.abs().max(c.abs()) + INERTIA_ABS_TOL;
+    let bad = |detail: String| ModelError::BadInertia { path: path.to_string(), link: link.name.clone(), detail };
+    if a < -tol {
+        return Err(bad(format!(
+            "principal moments {a:.6e}, {b:.6e}, {c:.6e} kg m²: {a:.3e} is negative (round-off down to -{tol:.3e} is accepted)"
+        )));
     }
+    if a + b < c - tol {
+        return Err(bad(format!(
+            "principal moments {a:.6e}, {b:.6e}, {c:.6e} kg m² violate the triangle inequality I1 + I2 >= I3 that every rigid body satisfies"
+        )));
+    }
+    let t = if eig.eigenvalues.iter().any(|&l| l < 0.0) {
+        // Round-off: clamp the negative principal moments to zero.
+        let d = nalgebra::Matrix3::from_diagonal(&eig.eigenvalues.map(|l| l.max(0.0)));
+        let v = eig.eigenvectors;
+        let r = v * d * v.transpose();
+        (r + r.transpose()) * 0.5
+    } else {
+        t
+    };
+    let t =
+        Mat3([[t[(0, 0)], t[(0, 1)], t[(0, 2)]], [t[(1, 0)], t[(1, 1)], t[(1, 2)]], [t[(2, 0)], t[(2, 1)], t[(2, 2)]]]);
     // Inertia given at the inertial origin, in the inertial frame.
     let o = pose(&inertial.origin);
     let i_c = o.rot.mul_mat(&t).mul_mat(&o.rot.transpose());
     Ok(Inertia::from_com(m, o.trans, i_c))
-}
-
-fn det3(m: &Mat3<f64>) -> f64 {
-    let a = &m.0;
-    a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
-        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0])
 }
 
 fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind) -> Result<Model, ModelError> {

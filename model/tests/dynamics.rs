@@ -113,9 +113,9 @@ fn double_pendulum_matches_closed_form() {
     let urdf = format!(
         r#"<robot name="pendulum"><link name="world"/>
         <joint name="j1" type="revolute"><parent link="world"/><child link="l1"/><axis xyz="0 1 0"/><limit lower="-9" upper="9" effort="1" velocity="1"/></joint>
-        <link name="l1"><inertial><origin xyz="0 0 -{lc1}"/><mass value="{m1}"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="{i1}" iyz="0" izz="0.01"/></inertial></link>
+        <link name="l1"><inertial><origin xyz="0 0 -{lc1}"/><mass value="{m1}"/><inertia ixx="0.04" ixy="0" ixz="0" iyy="{i1}" iyz="0" izz="0.04"/></inertial></link>
         <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 -{l1}"/><axis xyz="0 1 0"/><limit lower="-9" upper="9" effort="1" velocity="1"/></joint>
-        <link name="l2"><inertial><origin xyz="0 0 -{lc2}"/><mass value="{m2}"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="{i2}" iyz="0" izz="0.01"/></inertial></link>
+        <link name="l2"><inertial><origin xyz="0 0 -{lc2}"/><mass value="{m2}"/><inertia ixx="0.04" ixy="0" ixz="0" iyy="{i2}" iyz="0" izz="0.04"/></inertial></link>
         </robot>"#
     );
     let model = parse_urdf(&urdf, "pendulum.urdf", BaseKind::Fixed).unwrap();

@@ -113,7 +113,7 @@ fn non_positive_definite_inertia() {
         r#"<link name="a"><inertial><mass value="2"/><inertia ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>"#,
     );
     let e = err(&t);
-    assert!(e.contains("link `a`") && e.contains("not positive definite"), "{e}");
+    assert!(e.contains("link `a`: invalid <inertia> tensor") && e.contains("-1.000e0 is negative"), "{e}");
 }
 
 #[test]
@@ -268,4 +268,136 @@ fn mutated_transmissions_never_panic() {
             Ok(Err(e)) => assert!(e.to_string().starts_with("fuzz.urdf: "), "{e}"),
         }
     }
+}
+
+// ------------------------------------------------- robot descriptions as labs write them --
+
+use common::independent::{self as ind, M3};
+use std::collections::HashMap;
+
+/// `<inertial>` with the rotational inertia `R(rpy_t) diag(λ) R(rpy_t)ᵀ` (rotated by the test's
+/// own rpy, so that the principal moments are not the diagonal), at `xyz` with `rpy`.
+fn inertial_with(m: f64, xyz: [f64; 3], rpy: [f64; 3], lambda: [f64; 3], rpy_t: [f64; 3]) -> String {
+    let t = principal(lambda, rpy_t);
+    format!(
+        r#"<inertial><origin xyz="{} {} {}" rpy="{} {} {}"/><mass value="{m}"/><inertia ixx="{}" ixy="{}" ixz="{}" iyy="{}" iyz="{}" izz="{}"/></inertial>"#,
+        xyz[0], xyz[1], xyz[2], rpy[0], rpy[1], rpy[2], t[0][0], t[0][1], t[0][2], t[1][1], t[1][2], t[2][2]
+    )
+}
+
+fn principal(lambda: [f64; 3], rpy_t: [f64; 3]) -> M3 {
+    let r = ind::rpy(rpy_t);
+    let d = [[lambda[0], 0.0, 0.0], [0.0, lambda[1], 0.0], [0.0, 0.0, lambda[2]]];
+    let t = ind::mul(&r, &ind::mul(&d, &ind::tr(&r)));
+    // Exactly symmetric, as a URDF's six numbers are.
+    let mut s = t;
+    for i in 0..3 {
+        for j in 0..3 {
+            s[i][j] = 0.5 * (t[i][j] + t[j][i]);
+        }
+    }
+    s
+}
+
+fn one_link(inertial: &str) -> String {
+    robot(&format!(r#"<link name="sensor">{inertial}</link>"#))
+}
+
+fn tol(lambda_max: f64) -> f64 {
+    exo_model::urdf::INERTIA_REL_TOL * lambda_max + exo_model::urdf::INERTIA_ABS_TOL
+}
+
+fn mat_diff(a: &exo_model::spatial::Mat3<f64>, b: &M3) -> f64 {
+    (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).map(|(i, j)| (a.0[i][j] - b[i][j]).abs()).fold(0.0, f64::max)
+}
+
+/// A point mass (all-zero tensor) and a tensor with a CAD round-off negative principal moment
+/// load; the tolerance boundary is where `INERTIA_REL_TOL · λmax + INERTIA_ABS_TOL` puts it, on
+/// both the sign and the triangle-inequality checks; beyond it the error names the link and
+/// gives the principal moments. Mass 0 with a tensor stays an error.
+#[test]
+fn inertia_tensors_point_masses_round_off_and_the_tolerance_boundary() {
+    let rot = [0.4, -0.3, 1.1];
+    let load = |t: &str| parse_urdf(t, "bad.urdf", BaseKind::Floating);
+    // Point mass.
+    let m = load(&one_link(&inertial_with(0.05, [0.0; 3], [0.0; 3], [0.0; 3], rot))).unwrap();
+    assert_eq!(m.joints[5].inertia.mass, 0.05);
+    assert_eq!(mat_diff(&m.joints[5].inertia.i_o, &[[0.0; 3]; 3]), 0.0);
+    // The issue's example, λ = (-1e-12, 1e-4, 1e-4), rotated: loads, clamped to (0, 1e-4, 1e-4).
+    let m = load(&one_link(&inertial_with(0.3, [0.0; 3], [0.0; 3], [-1e-12, 1e-4, 1e-4], rot))).unwrap();
+    let i = &m.joints[5].inertia.i_o;
+    assert!(mat_diff(i, &principal([0.0, 1e-4, 1e-4], rot)) < 1.5e-12, "{i:?}");
+    let n = nalgebra::Matrix3::from_fn(|r, c| i.0[r][c]);
+    assert!(n.symmetric_eigen().eigenvalues.min() >= -1e-19, "clamped: {}", n.symmetric_eigen().eigenvalues);
+    // Sign boundary: λmin = -x, a thin rod (the only shape with λmin ≈ 0).
+    let t = tol(1e-4);
+    assert!(load(&one_link(&inertial_with(1.0, [0.0; 3], [0.0; 3], [-0.98 * t, 1e-4, 1e-4], rot))).is_ok());
+    for x in [1.02 * t, 1e-5] {
+        let e = load(&one_link(&inertial_with(1.0, [0.0; 3], [0.0; 3], [-x, 1e-4, 1e-4], rot))).unwrap_err();
+        let s = e.to_string();
+        assert!(matches!(e, ModelError::BadInertia { .. }), "{s}");
+        assert!(
+            s.starts_with("bad.urdf: link `sensor`: invalid <inertia> tensor: principal moments")
+                && s.contains(&format!("{:.3e} is negative", -x))
+                && s.contains("1.000000e-4"),
+            "{s}"
+        );
+    }
+    // Triangle boundary: λ = (1e-4, 1e-4, 2e-4 + y), a flat plate plus y.
+    let t = tol(2e-4);
+    assert!(load(&one_link(&inertial_with(1.0, [0.0; 3], [0.0; 3], [1e-4, 1e-4, 2e-4 + 0.98 * t], rot))).is_ok());
+    for y in [1.02 * t, 1e-4] {
+        let s = load(&one_link(&inertial_with(1.0, [0.0; 3], [0.0; 3], [1e-4, 1e-4, 2e-4 + y], rot)))
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains("link `sensor`") && s.contains("violate the triangle inequality"), "{s}");
+    }
+    let s =
+        load(&one_link(&inertial_with(1.0, [0.0; 3], [0.0; 3], [1e-4, 1e-4, 3e-4], [0.0; 3]))).unwrap_err().to_string();
+    assert!(s.contains("principal moments 1.000000e-4, 1.000000e-4, 3.000000e-4 kg m²"), "{s}");
+    // Mass 0 with a tensor, negative mass with a point-mass tensor: still errors.
+    let s = load(&one_link(&inertial_with(0.0, [0.0; 3], [0.0; 3], [1e-4, 1e-4, 1e-4], rot))).unwrap_err();
+    assert!(s.to_string().contains("link `sensor`: non-positive mass 0"), "{s}");
+    let s = load(&one_link(&inertial_with(-1.0, [0.0; 3], [0.0; 3], [0.0; 3], rot))).unwrap_err();
+    assert!(s.to_string().contains("link `sensor`: non-positive mass -1"), "{s}");
+}
+
+/// Sensor and camera links with a mass and no rotational inertia under fixed joints are merged
+/// into their moving ancestor as point masses: its inertia at its origin is what the test sums
+/// itself, `Σ I_c + m (|c|² 1 − c cᵀ)` over the links with world CoMs `c` from its own FK.
+#[test]
+fn point_mass_sensor_links_merge_into_their_moving_ancestor() {
+    let text = robot(&format!(
+        r#"<link name="torso">{}</link>
+        <joint name="imu_joint" type="fixed"><parent link="torso"/><child link="imu_link"/><origin xyz="0.1 -0.05 0.3" rpy="0.3 0.2 0.1"/></joint>
+        <link name="imu_link">{}</link>
+        <joint name="camera_joint" type="fixed"><parent link="imu_link"/><child link="camera_optical"/><origin xyz="0.05 0 0.02" rpy="-1.5707963 0 -1.5707963"/></joint>
+        <link name="camera_optical">{}</link>"#,
+        inertial_with(5.0, [0.01, 0.0, 0.1], [0.0; 3], [0.1, 0.2, 0.25], [0.1, 0.0, 0.2]),
+        inertial_with(0.05, [0.01, 0.02, 0.03], [0.0; 3], [0.0; 3], [0.0; 3]),
+        inertial_with(0.2, [0.0, 0.0, 0.01], [0.5, 0.5, 0.5], [0.0; 3], [0.0; 3]),
+    ));
+    let model = parse_urdf(&text, "sensors.urdf", BaseKind::Floating).unwrap();
+    assert_eq!(model.nv(), 6);
+    assert!(model.frame_id("imu_link").is_some() && model.frame_id("camera_optical").is_some());
+    let r = ind::read_robot(&text);
+    let st = r.states(&HashMap::new(), &HashMap::new());
+    let (mut mass, mut h, mut i_o) = (0.0, [0.0; 3], [[0.0; 3]; 3]);
+    for l in &r.links {
+        let s = &st[&l.name];
+        let c = ind::add(&s.pos, &ind::apply(&s.rot, &l.com));
+        let i_c = ind::mul(&s.rot, &ind::mul(&l.inertia, &ind::tr(&s.rot)));
+        mass += l.mass;
+        h = ind::add(&h, &c.map(|x| x * l.mass));
+        for a in 0..3 {
+            for b in 0..3 {
+                let d = if a == b { ind::dot(&c, &c) } else { 0.0 };
+                i_o[a][b] += i_c[a][b] + l.mass * (d - c[a] * c[b]);
+            }
+        }
+    }
+    let body = &model.joints[5].inertia;
+    assert!((body.mass - 5.25).abs() < 1e-15 && (model.mass - mass).abs() < 1e-15);
+    assert!(common::max_abs_diff(&body.h.0, &h) < 1e-15, "{:?} vs {h:?}", body.h);
+    assert!(mat_diff(&body.i_o, &i_o) < 1e-14, "{:?} vs {i_o:?}", body.i_o);
 }

@@ -154,3 +154,4 @@ pub fn at_q_plus_minus<T>(
     exo_model::forward_kinematics(model, data, &qs);
     (plus, f(data))
 }
+pub mod independent;
