@@ -135,7 +135,7 @@ fn finish(t: Partial, origin: &str) -> Result<Transmission, ModelError> {
     })
 }
 
-fn attribute(e: &BytesStart<'_>, key: &[u8], origin: &str) -> Result<Option<String>, ModelError> {
+pub(crate) fn attribute(e: &BytesStart<'_>, key: &[u8], origin: &str) -> Result<Option<String>, ModelError> {
     let malformed = |message: String| ModelError::Malformed { path: origin.to_string(), message };
     match e.try_get_attribute(key) {
         Ok(Some(a)) => a

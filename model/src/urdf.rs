@@ -4,11 +4,19 @@
 //! joints are merged: the child's inertia is added to its moving ancestor
 //! and the child link stays reachable as a [`Frame`]. Every link is a frame.
 //! `<transmission>` elements give the actuators' reflected inertia
-//! ([`crate::transmission`]). Point masses and CAD round-off in inertia tensors are
-//! accepted ([`INERTIA_REL_TOL`]).
+//! ([`crate::transmission`]).
+//!
+//! Geometry (`<visual>`, `<collision>`, meshes with `package://` or `file://` paths) is not
+//! needed and never read. Links without `<inertial>` are massless frames; point masses and
+//! CAD round-off in inertia tensors are accepted ([`INERTIA_REL_TOL`]). `floating`, `planar`
+//! and `<mimic>` joints, and revolute or prismatic joints without `<limit>`, are refused naming
+//! the joint. docs/model.md has the table of what each URDF feature becomes.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
+
+use quick_xml::Reader;
+use quick_xml::events::Event;
 
 use crate::error::ModelError;
 use crate::model::{Axis, BaseKind, Frame, Joint, JointKind, JointLimits, Model, STANDARD_GRAVITY};
@@ -26,7 +34,8 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
     let path = origin.to_string();
     let robot = urdf_rs::read_from_string(text)
         .map_err(|e| ModelError::Malformed { path: path.clone(), message: e.to_string() })?;
-    let mut model = build(&robot, &path, base)?;
+    let limited = joints_with_limit(text, &path)?;
+    let mut model = build(&robot, &path, base, &limited)?;
     for t in crate::transmission::parse_transmissions(text, &path)? {
         let Some(j) = model.joints.iter_mut().find(|j| !j.is_base && j.name == t.joint) else {
             let fixed = robot.joints.iter().any(|j| j.name == t.joint);
@@ -46,6 +55,57 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
         j.armature = t.armature();
     }
     Ok(model)
+}
+
+/// The URDF spelling of a joint type.
+fn type_name(t: &urdf_rs::JointType) -> &'static str {
+    use urdf_rs::JointType as T;
+    match t {
+        T::Revolute => "revolute",
+        T::Continuous => "continuous",
+        T::Prismatic => "prismatic",
+        T::Fixed => "fixed",
+        T::Floating => "floating",
+        T::Planar => "planar",
+        T::Spherical => "spherical",
+    }
+}
+
+/// Names of the `<robot>`'s `<joint>` elements that have a `<limit>` child. urdf-rs fills a
+/// missing `<limit>` with zeros, which would lock a revolute or prismatic joint at 0 without a
+/// word; the URDF specification requires it on those joints (urdfdom refuses them too).
+/// Only `<joint>`s directly under `<robot>` count (`<transmission>` and `<gazebo>` have their own).
+fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelError> {
+    let malformed = |message: String| ModelError::Malformed { path: origin.to_string(), message };
+    let mut reader = Reader::from_str(text);
+    let mut depth = 0usize;
+    let mut joint: Option<String> = None;
+    let mut out = HashSet::new();
+    loop {
+        let event = reader
+            .read_event()
+            .map_err(|e| malformed(format!("XML error at byte {}: {e}", reader.error_position())))?;
+        match event {
+            Event::Eof => break,
+            Event::Start(e) => {
+                depth += 1;
+                if depth == 2 && e.name().as_ref() == b"joint" {
+                    joint = crate::transmission::attribute(&e, b"name", origin)?;
+                } else if depth == 3 && e.name().as_ref() == b"limit" {
+                    out.extend(joint.clone());
+                }
+            }
+            Event::Empty(e) if depth == 2 && e.name().as_ref() == b"limit" => out.extend(joint.clone()),
+            Event::End(_) => {
+                if depth == 2 {
+                    joint = None;
+                }
+                depth = depth.saturating_sub(1);
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
 }
 
 fn pose(o: &urdf_rs::Pose) -> Transform<f64> {
@@ -126,7 +186,7 @@ fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<Inertia<f64>, ModelE
     Ok(Inertia::from_com(m, o.trans, i_c))
 }
 
-fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind) -> Result<Model, ModelError> {
+fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind, limited: &HashSet<String>) -> Result<Model, ModelError> {
     let p = || path.to_string();
     let mut link_index: HashMap<&str, usize> = HashMap::new();
     for (k, l) in robot.links.iter().enumerate() {
@@ -228,6 +288,7 @@ fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind) -> Result<Model, Mo
         frames,
         visited: vec![false; robot.links.len()],
         next_idx: n_base,
+        limited,
     };
     walk.visit(root, root_body, Transform::identity())?;
     let Walk { joints, frames, visited, .. } = walk;
@@ -267,6 +328,8 @@ fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind) -> Result<Model, Mo
     })
 }
 
+/// A velocity or effort bound: `0` (how URDFs write "unknown"), a missing value and anything
+/// not positive and finite mean unbounded.
 fn positive_or_inf(x: f64) -> f64 {
     if x > 0.0 && x.is_finite() { x } else { f64::INFINITY }
 }
@@ -280,6 +343,8 @@ struct Walk<'a> {
     frames: Vec<Frame>,
     visited: Vec<bool>,
     next_idx: usize,
+    /// Joints that have a `<limit>` element.
+    limited: &'a HashSet<String>,
 }
 
 impl Walk<'_> {
@@ -309,16 +374,24 @@ impl Walk<'_> {
                         path: p(),
                         joint: j.name.clone(),
                         message: format!(
-                            "joint type {other:?} is not supported (revolute, continuous, prismatic, fixed)"
+                            "joint type `{}` is not supported: joints are revolute, continuous, prismatic or fixed \
+                             (the root link's floating base is added by the loader, not written as a joint)",
+                            type_name(other)
                         ),
                     });
                 }
             };
-            if j.mimic.is_some() {
+            if let Some(mimic) = &j.mimic {
                 return Err(ModelError::BadJoint {
                     path: p(),
                     joint: j.name.clone(),
-                    message: "mimic joints are not supported".into(),
+                    message: format!(
+                        "mimics joint `{}` (multiplier {}, offset {}): mimic joints are not supported; \
+                         remove <mimic> to make it an independent joint, or make it fixed",
+                        mimic.joint,
+                        mimic.multiplier.unwrap_or(1.0),
+                        mimic.offset.unwrap_or(0.0)
+                    ),
                 });
             }
             let a = Vec3(*j.axis.xyz);
@@ -337,12 +410,31 @@ impl Walk<'_> {
                     ..JointLimits::NONE
                 }
             } else {
+                if !self.limited.contains(j.name.as_str()) {
+                    return Err(ModelError::BadJoint {
+                        path: p(),
+                        joint: j.name.clone(),
+                        message: format!(
+                            "a {} joint needs <limit lower=.. upper=.. effort=.. velocity=..> \
+                             (use type=\"continuous\" for a revolute joint without position limits)",
+                            type_name(&j.joint_type)
+                        ),
+                    });
+                }
+                // URDF 1.2 omits a bound to mean none (urdf-rs reads it as ∓∞).
                 let (lo, hi) = (j.limit.lower, j.limit.upper);
-                if !(lo.is_finite() && hi.is_finite()) || lo > hi {
+                if lo > hi {
                     return Err(ModelError::BadJoint {
                         path: p(),
                         joint: j.name.clone(),
                         message: format!("<limit> lower {lo} is above upper {hi}"),
+                    });
+                }
+                if lo.is_nan() || hi.is_nan() || lo == f64::INFINITY || hi == f64::NEG_INFINITY {
+                    return Err(ModelError::BadJoint {
+                        path: p(),
+                        joint: j.name.clone(),
+                        message: format!("<limit> lower {lo}, upper {hi} is not a range"),
                     });
                 }
                 JointLimits {

@@ -129,7 +129,7 @@ fn bad_joints() {
     let t = robot(&format!(
         r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><joint name="j" type="floating"><parent link="a"/><child link="b"/></joint>"#
     ));
-    assert!(err(&t).contains("joint `j`: joint type Floating is not supported"));
+    assert!(err(&t).contains("joint `j`: joint type `floating` is not supported"));
 }
 
 /// `<transmission>`: the reflected inertia J N² lands on exactly the declared joints, and M(q)
@@ -400,4 +400,148 @@ fn point_mass_sensor_links_merge_into_their_moving_ancestor() {
     assert!((body.mass - 5.25).abs() < 1e-15 && (model.mass - mass).abs() < 1e-15);
     assert!(common::max_abs_diff(&body.h.0, &h) < 1e-15, "{:?} vs {h:?}", body.h);
     assert!(mat_diff(&body.i_o, &i_o) < 1e-14, "{:?} vs {i_o:?}", body.i_o);
+}
+
+/// Links without `<inertial>` are massless frames, anywhere in the tree; a massless leaf on a
+/// moving joint loads, and only forward dynamics, which needs M⁻¹, reports its coordinate.
+#[test]
+fn links_without_inertial_are_massless_frames() {
+    let text = robot(&format!(
+        r#"<link name="base">{LINK}</link>
+        <joint name="j1" type="revolute"><parent link="base"/><child link="hinge"/><origin xyz="0 0.1 0"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+        <link name="hinge"/>
+        <joint name="hinge_to_shank" type="fixed"><parent link="hinge"/><child link="shank"/><origin xyz="0 0 -0.2"/></joint>
+        <link name="shank">{}</link>
+        <joint name="j2" type="revolute"><parent link="shank"/><child link="marker"/><origin xyz="0.1 0 -0.2"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+        <link name="marker"></link>"#,
+        inertial_with(1.5, [0.0, 0.0, -0.1], [0.0; 3], [0.02, 0.02, 0.01], [0.0; 3])
+    ));
+    let model = parse_urdf(&text, "frames.urdf", BaseKind::Floating).unwrap();
+    assert_eq!(model.nv(), 8);
+    assert!((model.mass - 2.5).abs() < 1e-15);
+    for f in ["base", "hinge", "shank", "marker"] {
+        assert!(model.frame_id(f).is_some(), "{f}");
+    }
+    assert_eq!(model.joints[model.joint_id("j1").unwrap()].inertia.mass, 1.5);
+    assert_eq!(model.joints[model.joint_id("j2").unwrap()].inertia.mass, 0.0);
+    let mut d = Data::new(&model);
+    let q = model.neutral();
+    forward_kinematics(&model, &mut d, &q);
+    let c = center_of_mass(&model, &mut d);
+    let (mass, c_ind) = ind::read_robot(&text).mass_and_com(&HashMap::new());
+    assert!((mass - model.mass).abs() < 1e-15 && common::max_abs_diff(&c.0, &c_ind) < 1e-15, "{c:?}");
+    let e = forward_dynamics(&model, &mut d, &q, &q, &q, &[]).unwrap_err();
+    assert_eq!(e, DynamicsError::NotPositiveDefinite(7));
+}
+
+#[test]
+fn mimic_joints_are_refused_naming_both_joints() {
+    let t = robot(&format!(
+        r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><link name="c">{LINK}</link>
+        <joint name="finger" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+        <joint name="finger_mimic" type="revolute"><parent link="a"/><child link="c"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/><mimic joint="finger" multiplier="-1" offset="0.1"/></joint>"#
+    ));
+    let e = err(&t);
+    assert!(
+        e.starts_with("bad.urdf: joint `finger_mimic`: mimics joint `finger` (multiplier -1, offset 0.1)")
+            && e.contains("not supported")
+            && e.contains("remove <mimic> to make it an independent joint, or make it fixed"),
+        "{e}"
+    );
+}
+
+#[test]
+fn floating_planar_and_spherical_joints_are_refused_naming_joint_and_type() {
+    for kind in ["floating", "planar", "spherical"] {
+        let t = robot(&format!(
+            r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><joint name="j_{kind}" type="{kind}"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint>"#
+        ));
+        let e = err(&t);
+        assert!(
+            e.starts_with(&format!("bad.urdf: joint `j_{kind}`: joint type `{kind}` is not supported"))
+                && e.contains("revolute, continuous, prismatic or fixed"),
+            "{e}"
+        );
+    }
+}
+
+/// `package://` and `file://` meshes (and primitive shapes) in `<visual>` and `<collision>`
+/// are not needed and never opened: the files below do not exist, and the model is the one
+/// without any geometry.
+#[test]
+fn meshes_are_never_read() {
+    let geometry = r#"<visual><origin xyz="0 0 0.1"/><geometry><mesh filename="package://no_such_pkg/meshes/thigh.dae" scale="0.001 0.001 0.001"/></geometry><material name="grey"><color rgba="0.5 0.5 0.5 1"/></material></visual>
+        <collision><geometry><mesh filename="file:///nonexistent/thigh_collision.stl"/></geometry></collision>
+        <collision><geometry><cylinder radius="0.05" length="0.4"/></geometry></collision>
+        <visual><geometry><mesh filename="meshes/relative.obj"/></geometry></visual>"#;
+    let body = |g: &str| {
+        robot(&format!(
+            r#"<material name="grey"><color rgba="0.5 0.5 0.5 1"/></material><link name="a">{LINK}{g}</link><link name="b">{g}{LINK}</link><joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/></joint>"#
+        ))
+    };
+    let with = parse_urdf(&body(geometry), "meshes.urdf", BaseKind::Floating).unwrap();
+    let without = parse_urdf(&body(""), "plain.urdf", BaseKind::Floating).unwrap();
+    assert_eq!(with.nv(), 7);
+    assert_eq!(with.actuated_names(), without.actuated_names());
+    for (a, b) in with.joints.iter().zip(&without.joints) {
+        assert_eq!((a.inertia.mass, a.inertia.h.0, a.inertia.i_o.0), (b.inertia.mass, b.inertia.h.0, b.inertia.i_o.0));
+    }
+}
+
+/// Zero effort or velocity in `<limit>` means "unknown": unbounded. Continuous joints have no
+/// position limits (and keep an effort limit when given); URDF 1.2's omitted bounds mean none.
+/// A revolute or prismatic joint without `<limit>` is refused naming it (urdf-rs would read
+/// the range [0, 0]).
+#[test]
+fn joint_limits_as_labs_write_them() {
+    let two = |joint: &str| {
+        robot(&format!(
+            r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><link name="c">{LINK}</link>{joint}"#
+        ))
+    };
+    let t = two(
+        r#"<joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="-0.5" upper="1.5" effort="0" velocity="0"/></joint>
+        <joint name="k" type="continuous"><parent link="b"/><child link="c"/><axis xyz="0 0 1"/><limit effort="12" velocity="0"/></joint>"#,
+    );
+    let m = parse_urdf(&t, "limits.urdf", BaseKind::Floating).unwrap();
+    let l = m.joints[m.joint_id("j").unwrap()].limits;
+    assert_eq!((l.lower, l.upper), (-0.5, 1.5));
+    assert!(l.effort == f64::INFINITY && l.velocity == f64::INFINITY, "{l:?}");
+    let l = m.joints[m.joint_id("k").unwrap()].limits;
+    assert_eq!((l.lower, l.upper, l.effort, l.velocity), (f64::NEG_INFINITY, f64::INFINITY, 12.0, f64::INFINITY));
+    // A continuous joint without <limit>.
+    let t = two(
+        r#"<joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/></joint><joint name="k" type="fixed"><parent link="b"/><child link="c"/></joint>"#,
+    );
+    let m = parse_urdf(&t, "limits.urdf", BaseKind::Floating).unwrap();
+    let l = m.joints[m.joint_id("j").unwrap()].limits;
+    assert_eq!(
+        (l.lower, l.upper, l.effort, l.velocity),
+        (f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY, f64::INFINITY)
+    );
+    // Revolute and prismatic without <limit>: refused, naming the joint.
+    for kind in ["revolute", "prismatic"] {
+        let t = two(&format!(
+            r#"<joint name="j_{kind}" type="{kind}"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><!-- <limit lower="-1" upper="1"/> --></joint><joint name="k" type="fixed"><parent link="b"/><child link="c"/></joint>"#
+        ));
+        let e = err(&t);
+        assert!(
+            e.starts_with(&format!("bad.urdf: joint `j_{kind}`: a {kind} joint needs <limit"))
+                && e.contains("type=\"continuous\""),
+            "{e}"
+        );
+    }
+    // A <limit> inside a transmission's <joint> is not the joint's <limit>.
+    let t = robot(&format!(
+        r#"<link name="a">{LINK}</link><link name="b">{LINK}</link><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/></joint><transmission name="t"><joint name="j"><limit lower="-1" upper="1" effort="1" velocity="1"/></joint></transmission>"#
+    ));
+    assert!(err(&t).contains("joint `j`: a revolute joint needs <limit"));
+    // URDF 1.2: omitted bounds are none.
+    let t = format!(
+        r#"<?xml version="1.0"?><robot name="r" version="1.2"><link name="a">{LINK}</link><link name="b">{LINK}</link><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit upper="1" effort="3"/></joint></robot>"#
+    );
+    let m = parse_urdf(&t, "v12.urdf", BaseKind::Floating).unwrap();
+    let l = m.joints[m.joint_id("j").unwrap()].limits;
+    assert_eq!((l.lower, l.upper, l.effort, l.velocity), (f64::NEG_INFINITY, 1.0, 3.0, f64::INFINITY));
+    assert_eq!(m.neutral()[m.joints[m.joint_id("j").unwrap()].idx], 0.0);
 }
