@@ -5,6 +5,7 @@ use crate::data::Data;
 use crate::model::Model;
 use crate::rnea::{ExternalWrench, rnea};
 use crate::scalar::Scalar;
+use crate::spatial::{Inertia, Motion};
 
 /// Why forward dynamics failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
@@ -47,8 +48,23 @@ pub fn forward_dynamics<'d, S: Scalar>(
     Ok(&data.ddq)
 }
 
+/// A pivot at or below `PIVOT_TOL` times [`pivot_scale`] is a singular M: round-off of a zero,
+/// as for a point mass on its joint's axis when the axis is not a coordinate axis (the pivot
+/// comes out ~1e-17 of the scale, not 0). A genuine pivot is the subtree's inertia about the
+/// joint not taken up by the joints below it; 1e-12 of the scale is far below any body's.
+const PIVOT_TOL: f64 = 1e-12;
+
+/// An upper bound of a joint's `sᵀ Y s + armature` (`Y` the composite inertia of its subtree
+/// and `s` its world subspace, from CRBA): `(m + 2|h| + tr I_O) |s|² + armature`.
+fn pivot_scale<S: Scalar>(y: &Inertia<S>, s: &Motion<S>, armature: f64) -> f64 {
+    let i = y.i_o.value();
+    let size = y.mass.value().abs() + 2.0 * y.h.value().norm() + (i.0[0][0] + i.0[1][1] + i.0[2][2]).abs();
+    size * (s.lin.value().norm_squared() + s.ang.value().norm_squared()) + armature
+}
+
 /// Factorizes `data.m = Lᵀ L` into `data.ltl` (joint order, row-major,
-/// entry (k, i) for i an ancestor of k or k itself).
+/// entry (k, i) for i an ancestor of k or k itself). Needs the composite inertias and world
+/// subspaces CRBA leaves in `data` for the pivot test.
 pub(crate) fn ltl_factorize<S: Scalar>(model: &Model, data: &mut Data<S>) -> Result<(), DynamicsError> {
     let n = model.joints.len();
     let h = &mut data.ltl;
@@ -59,7 +75,9 @@ pub(crate) fn ltl_factorize<S: Scalar>(model: &Model, data: &mut Data<S>) -> Res
     }
     for k in (0..n).rev() {
         let d = h[k * n + k];
-        if d.value().is_nan() || d.value() <= 0.0 {
+        if d.value().is_nan()
+            || d.value() <= PIVOT_TOL * pivot_scale(&data.ycrb[k], &data.s_world[k], model.joints[k].armature)
+        {
             return Err(DynamicsError::NotPositiveDefinite(model.joints[k].idx));
         }
         let d = d.sqrt();

@@ -402,6 +402,79 @@ fn point_mass_sensor_links_merge_into_their_moving_ancestor() {
     assert!(mat_diff(&body.i_o, &i_o) < 1e-14, "{:?} vs {i_o:?}", body.i_o);
 }
 
+/// A revolute joint whose child is only a point mass: `M = m d²` (d its distance from the axis)
+/// and forward dynamics works; on the axis, M is singular and forward dynamics says so instead
+/// of returning NaN or 1e17 (the round-off of a zero on a slanted axis), unless something else makes M positive definite (a drive's armature), for
+/// a fixed and a floating base.
+#[test]
+fn point_mass_leaf_on_a_revolute_joint() {
+    let arm = |c: [f64; 3], axis: &str, armature: f64, base: BaseKind| {
+        let tr = if armature > 0.0 {
+            format!(
+                r#"<transmission name="t"><joint name="j"/><actuator name="m"><drake:rotor_inertia value="{armature}"/></actuator></transmission>"#
+            )
+        } else {
+            String::new()
+        };
+        let text = format!(
+            r#"<?xml version="1.0"?><robot name="r" xmlns:drake="http://drake.mit.edu"><link name="base">{LINK}</link>
+            <joint name="j" type="revolute"><parent link="base"/><child link="tip"/><origin xyz="0 0 0.5"/><axis xyz="{axis}"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+            <link name="tip">{}</link>{tr}</robot>"#,
+            inertial_with(0.3, c, [0.0; 3], [0.0; 3], [0.0; 3])
+        );
+        parse_urdf(&text, "arm.urdf", base).unwrap()
+    };
+    let fd = |model: &Model, tau_j: f64| {
+        let mut d = Data::new(model);
+        let n = model.nv();
+        let mut tau = vec![0.0; n];
+        tau[n - 1] = tau_j;
+        let q = vec![0.0; n];
+        let r = forward_dynamics(model, &mut d, &q, &q, &tau, &[]).map(|a| a.as_slice().to_vec());
+        let m = crba(model, &mut d, &q).clone();
+        (r, m)
+    };
+    // Off the axis, fixed base: M = m d², and about a vertical axis gravity does no work.
+    let m = arm([0.2, 0.1, 0.05], "0 0 1", 0.0, BaseKind::Fixed);
+    let (a, mm) = fd(&m, 0.7);
+    let inertia = 0.3 * (0.2f64.powi(2) + 0.1f64.powi(2));
+    assert!((mm[(0, 0)] - inertia).abs() < 1e-16, "{}", mm[(0, 0)]);
+    assert!((a.unwrap()[0] - 0.7 / inertia).abs() < 1e-12 * (0.7 / inertia));
+    // On the axis: singular, a clear error at the joint's coordinate.
+    let m = arm([0.0, 0.0, 0.05], "0 0 1", 0.0, BaseKind::Fixed);
+    let (a, mm) = fd(&m, 0.7);
+    assert_eq!(mm[(0, 0)], 0.0);
+    assert_eq!(a.unwrap_err(), DynamicsError::NotPositiveDefinite(0));
+    // On a slanted axis the zero comes out as round-off (~1e-17, not 0): still refused.
+    for (axis, c) in [("1 1 1", [0.1, 0.1, 0.1]), ("0.3 -0.7 0.2", [0.03, -0.07, 0.02]), ("1 2 3", [0.1, 0.2, 0.3])] {
+        let (a, mm) = fd(&arm(c, axis, 0.0, BaseKind::Fixed), 0.7);
+        assert!(mm[(0, 0)].abs() < 1e-16, "{axis}: {}", mm[(0, 0)]);
+        assert_eq!(a.unwrap_err(), DynamicsError::NotPositiveDefinite(0), "{axis}");
+        assert_eq!(
+            fd(&arm(c, axis, 0.0, BaseKind::Floating), 0.7).0.unwrap_err(),
+            DynamicsError::NotPositiveDefinite(6)
+        );
+    }
+    // The drive's armature makes it positive definite.
+    let m = arm([0.0, 0.0, 0.05], "0 0 1", 0.01, BaseKind::Fixed);
+    let (a, _) = fd(&m, 0.7);
+    assert!((a.unwrap()[0] - 70.0).abs() < 1e-12);
+    // Floating base: the same, and the accelerations solve RNEA's equation.
+    let m = arm([0.0, 0.0, 0.05], "0 0 1", 0.0, BaseKind::Floating);
+    let e = fd(&m, 0.7).0.unwrap_err();
+    assert_eq!(e, DynamicsError::NotPositiveDefinite(6));
+    assert!(e.to_string().contains("not positive definite at coordinate 6"), "{e}");
+    for (c, armature) in [([0.0, 0.0, 0.05], 0.01), ([0.2, 0.1, 0.05], 0.0)] {
+        let m = arm(c, "0 0 1", armature, BaseKind::Floating);
+        let a = fd(&m, 0.7).0.unwrap();
+        assert!(a.iter().all(|x| x.is_finite()));
+        let mut d = Data::new(&m);
+        let z = vec![0.0; m.nv()];
+        let tau = rnea(&m, &mut d, &z, &z, &a, &[]).clone();
+        assert!((tau[6] - 0.7).abs() < 1e-10 && tau.iter().take(6).all(|t| t.abs() < 1e-10), "{tau}");
+    }
+}
+
 /// Links without `<inertial>` are massless frames, anywhere in the tree; a massless leaf on a
 /// moving joint loads, and only forward dynamics, which needs M⁻¹, reports its coordinate.
 #[test]
