@@ -618,3 +618,140 @@ fn joint_limits_as_labs_write_them() {
     assert_eq!((l.lower, l.upper, l.effort, l.velocity), (f64::NEG_INFINITY, 1.0, 3.0, f64::INFINITY));
     assert_eq!(m.neutral()[m.joints[m.joint_id("j").unwrap()].idx], 0.0);
 }
+
+/// A serial chain of `n` moving joints (revolute, continuous and prismatic in turn, random
+/// axes and origins), a massless link every fifth, and a fixed point-mass sensor link every
+/// seventh.
+fn chain_urdf(n: usize, seed: u64) -> String {
+    let mut rng = common::Rng::new(seed);
+    let mut x = format!(r#"<link name="l0">{LINK}</link>"#);
+    for k in 1..=n {
+        let o = rng.vec(3, 0.15);
+        let r = rng.vec(3, 1.0);
+        let a = [rng.uniform(), rng.uniform(), rng.uniform() + 1.5];
+        let (kind, limit) = match k % 3 {
+            0 => ("revolute", r#"<limit lower="-2" upper="2" effort="10" velocity="0"/>"#),
+            1 => ("continuous", ""),
+            _ => ("prismatic", r#"<limit lower="-0.3" upper="0.3" effort="0" velocity="1"/>"#),
+        };
+        x += &format!(
+            r#"<joint name="j{k}" type="{kind}"><parent link="l{}"/><child link="l{k}"/><origin xyz="{} {} {}" rpy="{} {} {}"/><axis xyz="{} {} {}"/>{limit}</joint>"#,
+            k - 1,
+            o[0],
+            o[1],
+            o[2],
+            r[0],
+            r[1],
+            r[2],
+            a[0],
+            a[1],
+            a[2]
+        );
+        if k % 5 == 0 {
+            x += &format!(r#"<link name="l{k}"/>"#);
+        } else {
+            let m = 1.0 + 0.5 * rng.uniform();
+            let s = rng.vec(3, 0.1).iter().map(|v| v + 0.2).collect::<Vec<_>>();
+            let l =
+                [s[1] * s[1] + s[2] * s[2], s[0] * s[0] + s[2] * s[2], s[0] * s[0] + s[1] * s[1]].map(|v| v * m / 12.0);
+            let c = rng.vec(3, 0.05);
+            let rr = rng.vec(3, 1.0);
+            x += &format!(
+                r#"<link name="l{k}">{}</link>"#,
+                inertial_with(m, [c[0], c[1], c[2]], [rr[0], rr[1], rr[2]], l, [0.0; 3])
+            );
+        }
+        if k % 7 == 0 {
+            x += &format!(
+                r#"<joint name="s{k}" type="fixed"><parent link="l{k}"/><child link="sensor{k}"/><origin xyz="0.03 0.01 -0.02" rpy="0 0 0.7"/></joint><link name="sensor{k}">{}</link>"#,
+                inertial_with(0.04, [0.01, 0.0, 0.0], [0.0; 3], [0.0; 3], [0.0; 3])
+            );
+        }
+    }
+    robot(&x)
+}
+
+/// The model's frames, CoM and kinetic energy `½ vᵀ M v` (CRBA) at a random state agree with the
+/// test's own reading of the URDF (its own XML reader, FK composed from the origins, energy
+/// summed link by link); total mass and neutral CoM also with a floating base.
+fn check_against_independent_reading(text: &str, origin: &str, seed: u64) {
+    let model = parse_urdf(text, origin, BaseKind::Fixed).unwrap();
+    let r = ind::read_robot(text);
+    let mut rng = common::Rng::new(seed);
+    let (mut q, mut v) = (vec![0.0; model.nv()], vec![0.0; model.nv()]);
+    let (mut qm, mut vm) = (HashMap::new(), HashMap::new());
+    for j in model.actuated() {
+        let span = if j.limits.upper.is_finite() { j.limits.upper.min(-j.limits.lower) } else { 1.5 };
+        q[j.idx] = span * rng.uniform();
+        v[j.idx] = rng.uniform();
+        qm.insert(j.name.clone(), q[j.idx]);
+        vm.insert(j.name.clone(), v[j.idx]);
+    }
+    let st = r.states(&qm, &vm);
+    let mut d = Data::new(&model);
+    forward_kinematics(&model, &mut d, &q);
+    for (id, f) in model.frames.iter().enumerate() {
+        let x = frame_placement(&model, &d, id);
+        let s = &st[&f.name];
+        assert!(
+            common::max_abs_diff(&x.trans.0, &s.pos) < 1e-12 && mat_diff(&x.rot, &s.rot) < 1e-12,
+            "{origin}: frame {}",
+            f.name
+        );
+    }
+    let m = crba(&model, &mut d, &q).clone();
+    let vv = nalgebra::DVector::from_column_slice(&v);
+    let armature: f64 = model.joints.iter().map(|j| 0.5 * j.armature * v[j.idx] * v[j.idx]).sum();
+    let e_crba = 0.5 * vv.dot(&(&m * &vv));
+    let e_ind = r.kinetic_energy(&qm, &vm) + armature;
+    assert!((e_crba - e_ind).abs() < 1e-11 * e_ind, "{origin}: ½vᵀMv = {e_crba}, links sum {e_ind}");
+    // Mass and CoM with a floating base (a fixed one leaves out the links welded to the world),
+    // at the neutral configuration and at q.
+    let floating = parse_urdf(text, origin, BaseKind::Floating).unwrap();
+    let mut d = Data::new(&floating);
+    let mut qf = floating.neutral();
+    for q in [HashMap::new(), qm] {
+        for j in floating.actuated() {
+            qf[j.idx] = q.get(&j.name).copied().unwrap_or(0.0);
+        }
+        forward_kinematics(&floating, &mut d, &qf);
+        let c = center_of_mass(&floating, &mut d);
+        let (mass, com) = r.mass_and_com(&q);
+        assert!((floating.mass - mass).abs() < 1e-12 * mass, "{origin}: mass {} vs {mass}", floating.mass);
+        assert!(common::max_abs_diff(&c.0, &com) < 1e-12, "{origin}: CoM {c:?} vs {com:?}");
+    }
+}
+
+#[test]
+fn deep_chains_match_an_independent_reading() {
+    for (n, seed) in [(30, 1), (40, 2), (64, 3)] {
+        let text = chain_urdf(n, seed);
+        let model = parse_urdf(&text, "chain.urdf", BaseKind::Fixed).unwrap();
+        assert_eq!(model.nv(), n);
+        check_against_independent_reading(&text, &format!("chain{n}.urdf"), seed);
+    }
+}
+
+fn messy_robot_path() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/messy_robot.urdf")
+}
+
+/// The combined fixture (point-mass sensors, round-off inertias, massless links, meshes that
+/// do not exist, zero limits, continuous joints, a 32-joint chain) loads from its file, with
+/// the frames, mass, CoM and energy of the test's independent reading.
+#[test]
+fn the_messy_robot_fixture_loads_with_the_physics_of_an_independent_reading() {
+    let path = messy_robot_path();
+    let model = load_urdf(&path, BaseKind::Floating).unwrap();
+    assert_eq!(model.nv(), 6 + 12 + 32 + 2);
+    assert_eq!(model.root_link, "base_link");
+    for f in ["imu_link", "camera_optical_frame", "left_sole", "right_ft_sensor", "spine_03", "backpack"] {
+        assert!(model.frame_id(f).is_some(), "{f}");
+    }
+    let head = model.joints[model.joint_id("head_yaw").unwrap()].limits;
+    assert!(head.effort.is_infinite() && head.velocity.is_infinite() && head.lower.is_infinite());
+    let yaw = model.joints[model.joint_id("left_hip_yaw").unwrap()].limits;
+    assert_eq!((yaw.lower, yaw.upper, yaw.effort, yaw.velocity), (-0.6, 0.6, f64::INFINITY, f64::INFINITY));
+    let text = std::fs::read_to_string(&path).unwrap();
+    check_against_independent_reading(&text, "messy_robot.urdf", 7);
+}

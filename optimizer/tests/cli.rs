@@ -1,7 +1,11 @@
 //! The `exo-opt` binary as a user runs it.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+#[path = "../../model/tests/common/independent.rs"]
+mod independent;
 
 fn exo_opt() -> Command {
     Command::new(env!("CARGO_BIN_EXE_exo-opt"))
@@ -33,6 +37,38 @@ fn model_info_json_describes_the_reference_model() {
     let out = exo_opt().args(["model", "info"]).arg(&urdf).output().unwrap();
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("nq = 18, nv = 18") && text.contains("total mass 155.000 kg"), "{text}");
+}
+
+/// `model info --json` on a robot description as labs write it (point-mass sensors, CAD
+/// round-off inertias, massless links, meshes that do not exist, zero limits, continuous
+/// joints, a 32-joint chain): total mass and neutral CoM equal the test's own reading of the
+/// file (its own XML reader, forward kinematics composed from the URDF origins).
+#[test]
+fn model_info_json_on_a_messy_robot_matches_an_independent_reading() {
+    let urdf = root().join("model/tests/fixtures/messy_robot.urdf");
+    let out = exo_opt().args(["model", "info"]).arg(&urdf).arg("--json").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "no warnings: {}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let robot = independent::read_robot(&std::fs::read_to_string(&urdf).unwrap());
+    let moving = robot.joints.iter().filter(|j| j.kind != "fixed").count();
+    assert_eq!(v["nv"].as_u64().unwrap() as usize, 6 + moving);
+    assert_eq!(v["n_actuated"].as_u64().unwrap() as usize, moving);
+    let (mass, com) = robot.mass_and_com(&HashMap::new());
+    let total = v["total_mass"].as_f64().unwrap();
+    assert!((total - mass).abs() < 1e-9, "total mass {total}, links sum {mass}");
+    let c = &v["com_neutral"];
+    let got = [c["x"].as_f64().unwrap(), c["y"].as_f64().unwrap(), c["z"].as_f64().unwrap()];
+    for k in 0..3 {
+        assert!((got[k] - com[k]).abs() < 1e-9, "CoM {got:?}, independent {com:?}");
+    }
+    let frames: Vec<&str> = v["frames"].as_array().unwrap().iter().map(|f| f.as_str().unwrap()).collect();
+    assert_eq!(frames.len(), robot.links.len());
+    let feet: Vec<&str> = v["foot_frames"].as_array().unwrap().iter().map(|j| j.as_str().unwrap()).collect();
+    assert!(feet.contains(&"left_sole") && feet.contains(&"right_foot"), "{feet:?}");
+    // Zero effort / velocity mean unknown: reported as null (unbounded).
+    let yaw = v["joint_details"].as_array().unwrap().iter().find(|j| j["name"] == "left_hip_yaw").unwrap();
+    assert!(yaw["effort"].is_null() && yaw["velocity"].is_null() && yaw["lower"] == -0.6, "{yaw}");
 }
 
 #[test]
