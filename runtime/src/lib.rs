@@ -4,6 +4,7 @@
 //! shares `exo-model` with the optimizer and never links Ipopt.
 
 pub mod estimator;
+pub mod fault_monitor;
 pub mod lip;
 pub mod optimal_planning;
 pub mod passive_controller;

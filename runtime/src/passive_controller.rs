@@ -277,6 +277,14 @@ pub struct PassiveOutput {
     /// How q̈ was obtained at this tick, and the ticks since the start that needed a fallback.
     pub fallback: SotFallback,
     pub fallbacks: usize,
+    /// Joint torques clamped to their URDF effort limit at this tick, and ticks since the start
+    /// with at least one.
+    pub torque_clamped: usize,
+    pub torque_clamped_ticks: usize,
+    /// Non-finite joint torques replaced by zero at this tick, and ticks since the start with at
+    /// least one: a safety net (never seen), so that no non-finite torque reaches a drive.
+    pub torque_non_finite: usize,
+    pub torque_non_finite_ticks: usize,
 }
 
 /// How SoT₁'s q̈ was obtained at a tick; the discriminant is the code logged on `/sot/status`.
@@ -758,6 +766,7 @@ impl PassiveController {
         }
         let alpha = velocity_filter_gain(s.pd_velocity_cutoff, s.dt);
         let keep = if s.target_leak > 0.0 { 1.0 - s.dt / s.target_leak } else { 1.0 };
+        let (mut clamped, mut non_finite) = (0, 0);
         for (k, &j) in self.actuated.iter().enumerate() {
             self.dev_v[k] = keep * self.dev_v[k] + (qdd[j] - r.a[j]) * s.dt;
             self.dev_q[k] = keep * self.dev_q[k] + self.dev_v[k] * s.dt;
@@ -781,8 +790,20 @@ impl PassiveController {
                 }
             };
             let lim = joint.limits.effort;
-            self.out.tau[k] = tau.clamp(-lim, lim);
+            self.out.tau[k] = if !tau.is_finite() {
+                non_finite += 1;
+                0.0
+            } else if tau.abs() > lim {
+                clamped += 1;
+                tau.clamp(-lim, lim)
+            } else {
+                tau
+            };
         }
+        self.out.torque_clamped = clamped;
+        self.out.torque_non_finite = non_finite;
+        self.out.torque_clamped_ticks += usize::from(clamped > 0);
+        self.out.torque_non_finite_ticks += usize::from(non_finite > 0);
         self.out.cop_desired = p_d;
         self.out.com_acc_desired = cdd_d;
         self.out.com = c;

@@ -10,6 +10,7 @@ use exo_model::Model;
 use exo_model::artifact::Artifact;
 
 use crate::estimator::{Estimator, EstimatorSettings, Footprint};
+use crate::fault_monitor::{FaultMonitor, FaultMonitorSettings, Signal};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use crate::playback::Playback;
@@ -17,8 +18,8 @@ use crate::rehabilitation_controller::{
     RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord, Synchronisation,
 };
 use crate::run_log::{
-    BalanceRecord, BalanceSeries, EstimatorRecord, FootContactRecord, RunLog, RunLogConfig, SotStatusRecord,
-    TickRecord, VirtualGuidesRecord,
+    BalanceRecord, BalanceSeries, EstimatorRecord, FaultRecord, FootContactRecord, RunLog, RunLogConfig,
+    SotStatusRecord, TickRecord, VirtualGuidesRecord,
     plots::{StepSeries, write_balance_plots, write_step_plot},
 };
 use crate::simulated_patient::SimulatedPatient;
@@ -241,12 +242,34 @@ pub struct PlaySummary {
     /// `passive` or `tr`, and the simulated patient.
     pub controller: &'static str,
     pub patient: String,
+    /// Ticks with a joint torque clamped to its URDF effort limit, and with a non-finite torque
+    /// replaced by zero (`PassiveOutput::torque_clamped`): no torque outside the limits, and no
+    /// non-finite one, ever reaches the plant.
+    pub torque_clamped_ticks: usize,
+    pub torque_non_finite_ticks: usize,
+    /// The sensor faults detected, each with its reaction (`fault_monitor`, docs/faults.md).
+    pub faults: Vec<FaultSummary>,
+    /// Fault episodes beyond `FaultMonitor::MAX_EVENTS`, counted, not listed.
+    pub faults_not_listed: usize,
     /// Per single-support step of the rehabilitation controller (empty for `passive`).
     pub per_step: Vec<StepRecord>,
     /// Duration of every tick [µs] (estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
+}
+
+/// One sensor fault episode of a run, as detected by the fault monitor.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FaultSummary {
+    /// `imu`, `readings`, `encoder <joint>`, `force sensors <foot>`.
+    pub signal: String,
+    pub kind: crate::fault_monitor::FaultKind,
+    pub detected_at_s: f64,
+    /// When the signal was trusted again (`None`: still faulty when the run ended).
+    pub recovered_at_s: Option<f64>,
+    pub ticks: usize,
+    pub reaction: &'static str,
 }
 
 /// `[contact] cop_margin` of the artifact's problem, `[0, 0]` when absent or unreadable.
@@ -432,9 +455,21 @@ pub fn play(
         relaxed_bounds: 0,
         controller: settings.kind.name(),
         patient: settings.patient.describe(),
+        torque_clamped_ticks: 0,
+        torque_non_finite_ticks: 0,
+        faults: Vec::new(),
+        faults_not_listed: 0,
         per_step: Vec::new(),
         tick_times_us: Vec::new(),
     };
+    let mut monitor = FaultMonitor::new(
+        model,
+        feet.len(),
+        dt,
+        plant.total_mass() * exo_model::model::STANDARD_GRAVITY,
+        FaultMonitorSettings::default(),
+    );
+    let mut reference_load = vec![0.0; feet.len()];
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
     let mut q_joints = vec![0.0; actuated.len()];
     let mut series = BalanceSeries::default();
@@ -477,7 +512,15 @@ pub fn play(
         // its foot index.) Taking the most loaded contact instead (the leading heel in the
         // second half of CD) was measured worse on the foot-rolling gait (CoM error 13 cm
         // instead of 2 cm).
-        let load = |k: usize| plant.sensors().foot_forces[k].iter().sum::<f64>();
+        // The fault monitor between the sensors and the estimator (docs/faults.md): what the
+        // estimator and the controller see is finite and in range.
+        reference_load.fill(0.0);
+        for &k in &r.contacts {
+            reference_load[k] = 1.0 / r.contacts.len() as f64;
+        }
+        let flags = monitor.check(plant.sensors(), t, &reference_load);
+        let sensors = monitor.cleaned();
+        let load = |k: usize| sensors.foot_forces[k].iter().sum::<f64>();
         let loaded = |k: usize| load(k) >= threshold;
         let mut c = 0;
         if !loaded(r.contacts[0])
@@ -488,14 +531,16 @@ pub fn play(
         let support = r.contacts[c];
         let point = r.contact_kinds[c].point(feet[support].length);
         let start = Instant::now();
-        let est = match estimator.update_at(plant.sensors(), support, point) {
+        let est = match estimator.update_at(sensors, support, point) {
             Ok(e) => e,
             Err(e) => {
                 s.stopped = Some(format!("t = {t:.3} s: estimator: {e}"));
                 break;
             }
         };
-        let cop = est.cop.map_or(r.cop, |c| [c[0], c[1]]);
+        // Without trustworthy foot force sensors the measured CoP is the reference's: the DCM
+        // and admittance feedback (2.18)–(2.19) then act on the DCM error alone.
+        let cop = if flags.cop_unreliable() { r.cop } else { est.cop.map_or(r.cop, |c| [c[0], c[1]]) };
         let measured_state = Measured { q: &est.q, v: &est.v, cop };
         let ticked = match &mut ctl {
             Controller::Passive(c) => c.tick(&r, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
@@ -518,6 +563,16 @@ pub fn play(
             times.push(last_tick_us);
         }
         s.sot_fallbacks = out.fallbacks;
+        s.torque_clamped_ticks = out.torque_clamped_ticks;
+        s.torque_non_finite_ticks = out.torque_non_finite_ticks;
+        let fault_record = FaultRecord {
+            stale: flags.stale,
+            imu: flags.imu,
+            encoders: flags.encoders,
+            feet: flags.feet,
+            torque_clamped: out.torque_clamped as u32,
+            torque_non_finite: out.torque_non_finite as u32,
+        };
         s.relaxed_bounds = out.relaxed_bounds_total;
         let tau = out.tau.clone();
         // Judge on the ground truth.
@@ -605,6 +660,7 @@ pub fn play(
                     omega: est.omega,
                 },
                 tick_duration_us: last_tick_us,
+                faults: fault_record,
                 virtual_guides: schedule.filter(|st| st.split).map_or(VirtualGuidesRecord::default(), |st| {
                     VirtualGuidesRecord {
                         split: true,
@@ -668,6 +724,25 @@ pub fn play(
     if settings.progress == Some(true) {
         eprintln!();
     }
+    let joint_names: Vec<&str> = model.actuated().map(|j| j.name.as_str()).collect();
+    s.faults = monitor
+        .events()
+        .iter()
+        .map(|e| FaultSummary {
+            signal: match e.signal {
+                Signal::Readings => "readings".into(),
+                Signal::Imu => "imu".into(),
+                Signal::Encoder(k) => format!("encoder {}", joint_names.get(k).unwrap_or(&"?")),
+                Signal::FootForces(k) => format!("force sensors {}", feet.get(k).map_or("?", |f| f.name.as_str())),
+            },
+            kind: e.kind,
+            detected_at_s: e.start_s,
+            recovered_at_s: e.end_s,
+            ticks: e.ticks,
+            reaction: e.reaction(),
+        })
+        .collect();
+    s.faults_not_listed = monitor.dropped_events();
     s.distance_m = plant.q()[0] - x0;
     s.tick_us = histogram.stats();
     s.tick_times_us = times;

@@ -34,7 +34,7 @@ use serde_json::Value;
 use json::JsonBuf;
 
 /// The channels of the log, in the order of [`Channel`]'s variants.
-pub const TOPICS: [&str; 15] = [
+pub const TOPICS: [&str; 16] = [
     "/reference/com",
     "/measured/com",
     "/reference/dcm",
@@ -50,6 +50,7 @@ pub const TOPICS: [&str; 15] = [
     "/estimator",
     "/timing/tick",
     "/virtual_guides",
+    "/faults",
 ];
 
 /// Schema encoding of every channel.
@@ -76,11 +77,12 @@ pub enum Channel {
     Estimator,
     Tick,
     VirtualGuides,
+    Faults,
 }
 
 impl Channel {
     /// Every channel, in [`TOPICS`] order.
-    pub const ALL: [Channel; 15] = [
+    pub const ALL: [Channel; 16] = [
         Channel::ReferenceCom,
         Channel::MeasuredCom,
         Channel::ReferenceDcm,
@@ -96,6 +98,7 @@ impl Channel {
         Channel::Estimator,
         Channel::Tick,
         Channel::VirtualGuides,
+        Channel::Faults,
     ];
 
     /// The channel's topic.
@@ -188,6 +191,23 @@ pub struct SotStatusRecord {
     pub relaxed_bounds: u32,
 }
 
+/// The sensor faults and torque limiting of one tick (`fault_monitor`, docs/faults.md).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FaultRecord {
+    /// The readings were not refreshed (a dropped tick).
+    pub stale: bool,
+    /// The IMU is faulty (its last valid orientation is held).
+    pub imu: bool,
+    /// Bit k: actuated joint k's encoder is faulty or compensated.
+    pub encoders: u64,
+    /// Bit k: foot k's force sensors are replaced by the reference's load.
+    pub feet: u64,
+    /// Joint torques clamped to their URDF effort limit at this tick.
+    pub torque_clamped: u32,
+    /// Non-finite joint torques replaced by zero at this tick.
+    pub torque_non_finite: u32,
+}
+
 /// The swing leg's schedule at one tick (thesis §3.1, the rehabilitation controller); all zero
 /// with `split` false for the passive controller and in double support.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -234,6 +254,8 @@ pub struct TickRecord<'a> {
     pub estimator: EstimatorRecord,
     /// Wall-clock duration of the control tick (µs).
     pub tick_duration_us: f64,
+    /// Sensor faults and torque limiting.
+    pub faults: FaultRecord,
     /// The swing leg's schedule.
     pub virtual_guides: VirtualGuidesRecord,
 }
@@ -538,6 +560,15 @@ impl RunLog {
                 }
             }
             Channel::TaskErrors => j.named(&self.levels, r.task_errors),
+            Channel::Faults => {
+                let f = &r.faults;
+                j.boolean("stale", f.stale);
+                j.boolean("imu", f.imu);
+                j.uint("encoders", f.encoders);
+                j.uint("feet", f.feet);
+                j.uint("torque_clamped", u64::from(f.torque_clamped));
+                j.uint("torque_non_finite", u64::from(f.torque_non_finite));
+            }
             Channel::SotStatus => {
                 j.uint("fallback", u64::from(r.sot_status.fallback));
                 j.uint("relaxed_bounds", u64::from(r.sot_status.relaxed_bounds));
@@ -716,6 +747,21 @@ fn schema(ch: Channel, config: &RunLogConfig) -> (&'static str, Value) {
                     .enumerate()
                     .map(|(i, n)| (n.clone(), number(&format!("level {i} `{n}`: ‖task error‖ (level units)"))))
                     .collect(),
+            ),
+        ),
+        Channel::Faults => (
+            "exo.Faults",
+            top_level(
+                "exo.Faults",
+                "Sensor faults detected and torques limited at this tick (docs/faults.md)",
+                vec![
+                    ("stale".into(), boolean("the readings were not refreshed (a dropped tick)")),
+                    ("imu".into(), boolean("the IMU is faulty: its last valid orientation is held")),
+                    ("encoders".into(), integer("bit k: actuated joint k's encoder is faulty or compensated")),
+                    ("feet".into(), integer("bit k: foot k's force sensors are replaced by the reference's load")),
+                    ("torque_clamped".into(), integer("joint torques clamped to their URDF effort limit")),
+                    ("torque_non_finite".into(), integer("non-finite joint torques replaced by zero")),
+                ],
             ),
         ),
         Channel::SotStatus => (

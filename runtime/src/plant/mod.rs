@@ -120,6 +120,10 @@ pub struct Plant {
     floor: c_int,
     imu_adr: [usize; 3],
     push_bodies: Vec<c_int>,
+    /// Per fault: the actuated joint or foot it acts on (0 when it names none).
+    fault_targets: Vec<usize>,
+    /// Per fault: the readings a frozen or stuck sensor repeats (taken at the fault's onset).
+    fault_memory: Vec<Option<[f64; 10]>>,
     delay: VecDeque<Vec<f64>>,
     rng: NoiseRng,
     prev_encoder: Vec<f64>,
@@ -213,6 +217,8 @@ impl Plant {
             floor: -1,
             imu_adr: [0; 3],
             push_bodies: vec![],
+            fault_targets: vec![],
+            fault_memory: vec![],
             patient_torques: vec![],
             delay: VecDeque::new(),
             sensing_delay: VecDeque::new(),
@@ -350,6 +356,29 @@ impl Plant {
                 })
             })
             .collect::<Result<_, _>>()?;
+        let joint_names: Vec<&str> = model.actuated().map(|j| j.name.as_str()).collect();
+        self.fault_targets = self
+            .perturbations
+            .fault
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let k = f.kind.name();
+                if let Some(j) = &f.joint {
+                    return joint_names.iter().position(|n| n == j).ok_or_else(|| {
+                        PlantError::Perturbation(format!("fault[{i}] ({k}): no actuated joint `{j}` in the model"))
+                    });
+                }
+                if let Some(foot) = &f.foot {
+                    return self.settings.feet.iter().position(|x| &x.name == foot).ok_or_else(|| {
+                        let names: Vec<&str> = self.settings.feet.iter().map(|x| x.name.as_str()).collect();
+                        PlantError::Perturbation(format!("fault[{i}] ({k}): no foot `{foot}` (feet: {names:?})"))
+                    });
+                }
+                Ok(0)
+            })
+            .collect::<Result<_, _>>()?;
+        self.fault_memory = vec![None; self.perturbations.fault.len()];
         self.rng = NoiseRng::new(self.perturbations.noise.seed);
         Ok(())
     }
@@ -478,7 +507,13 @@ impl Plant {
             return Err(PlantError::Input("step: non-finite torque".into()));
         }
         self.delay.push_back(tau.to_vec());
-        let applied = self.delay.pop_front().expect("just pushed");
+        let mut applied = self.delay.pop_front().expect("just pushed");
+        let now = self.raw().1.time;
+        for (f, &k) in self.perturbations.fault.iter().zip(&self.fault_targets) {
+            if f.kind == perturbation::FaultKind::WeakActuator && f.active(now) {
+                applied[k] *= f.fraction;
+            }
+        }
         let (m, d) = (self.m.as_ptr(), self.d.as_ptr());
         for _ in 0..self.settings.substeps {
             // SAFETY: valid model/data; ctrl has nu entries, xfrc_applied 6·nbody.
@@ -543,7 +578,26 @@ impl Plant {
         let noise = self.perturbations.noise.clone();
         let nb = self.map.n_base();
         let tick = self.settings.tick();
-        let enc: Vec<f64> = (0..self.n_act).map(|k| self.q[nb + k] + self.rng.gauss(noise.encoder)).collect();
+        let now = self.raw().1.time;
+        let active = |kind: perturbation::FaultKind| {
+            self.perturbations
+                .fault
+                .iter()
+                .zip(&self.fault_targets)
+                .filter(move |(f, _)| f.kind == kind && f.active(now))
+        };
+        // A dropped tick: the controller gets the last readings again (the drives' state too).
+        if active(perturbation::FaultKind::DroppedTick).next().is_some() && !self.readings.encoder_position.is_empty() {
+            // The generator still draws, so that the noise after the fault is the same as without it.
+            for _ in 0..self.n_act {
+                self.rng.gauss(noise.encoder);
+            }
+            return;
+        }
+        let mut enc: Vec<f64> = (0..self.n_act).map(|k| self.q[nb + k] + self.rng.gauss(noise.encoder)).collect();
+        for (f, &k) in active(perturbation::FaultKind::EncoderJump) {
+            enc[k] += f.magnitude;
+        }
         let vel: Vec<f64> = enc.iter().zip(&self.prev_encoder).map(|(a, b)| (a - b) / tick).collect();
         self.prev_encoder.clone_from(&enc);
         let (_, d) = self.raw();
@@ -569,7 +623,46 @@ impl Plant {
         } else {
             quat
         };
-        let forces = forces.into_iter().map(|f| f.map(|x| x + rng.gauss(noise.force))).collect();
+        let mut forces: Vec<[f64; 4]> = forces.into_iter().map(|f| f.map(|x| x + rng.gauss(noise.force))).collect();
+        let (mut quat, mut gyro, mut acc) = (quat, gyro, acc);
+        for (i, f) in self.perturbations.fault.iter().enumerate() {
+            if !f.active(time) {
+                self.fault_memory[i] = None;
+                continue;
+            }
+            let k = self.fault_targets[i];
+            let last = &self.readings;
+            match f.kind {
+                perturbation::FaultKind::ImuNan => {
+                    quat = [f64::NAN; 4];
+                    gyro = [f64::NAN; 3];
+                    acc = [f64::NAN; 3];
+                }
+                perturbation::FaultKind::ImuFrozen => {
+                    let m = self.fault_memory[i].get_or_insert_with(|| {
+                        let mut m = [0.0; 10];
+                        m[..4].copy_from_slice(&last.imu_orientation);
+                        m[4..7].copy_from_slice(&last.imu_angular_velocity);
+                        m[7..].copy_from_slice(&last.imu_acceleration);
+                        m
+                    });
+                    quat.copy_from_slice(&m[..4]);
+                    gyro.copy_from_slice(&m[4..7]);
+                    acc.copy_from_slice(&m[7..]);
+                }
+                perturbation::FaultKind::ForceSensorStuck => {
+                    let before = last.foot_forces.get(k).copied().unwrap_or(forces[k]);
+                    let m = self.fault_memory[i].get_or_insert_with(|| {
+                        let mut m = [0.0; 10];
+                        m[..4].copy_from_slice(&before);
+                        m
+                    });
+                    forces[k].copy_from_slice(&m[..4]);
+                }
+                perturbation::FaultKind::ForceSensorDead => forces[k] = [0.0; 4],
+                _ => {}
+            }
+        }
         let readings = SensorReadings {
             time,
             encoder_position: enc,

@@ -31,6 +31,17 @@
 //! body = "back"
 //! start = 1.0                # s
 //! duration = 0.2             # s
+//!
+//!
+//! [[fault]]                  # sensor and actuator faults (docs/faults.md)
+//! kind = "force_sensor_dead" # imu_nan, imu_frozen, force_sensor_stuck, force_sensor_dead,
+//!                            # encoder_jump, dropped_tick, weak_actuator
+//! start = 2.0                # s, simulation time
+//! duration = 0.5             # s
+//! foot = "left"              # force_sensor_*: the foot (problem `[feet.<name>]`)
+//! # joint = "left_knee"      # encoder_jump, weak_actuator: the actuated joint
+//! # magnitude = 0.1          # encoder_jump: rad added to the encoder reading
+//! # fraction = 0.3           # weak_actuator: fraction of the torque the drive delivers
 //! ```
 //!
 //! and `--perturb noise.gyro=0.02 --perturb 'push=[{force=[0,40,0],body="back",start=2,duration=0.1}]'`.
@@ -118,6 +129,105 @@ impl Push {
     }
 }
 
+/// The kinds of sensor and actuator fault (docs/faults.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// Every IMU value (orientation, angular velocity, acceleration) reads NaN.
+    ImuNan,
+    /// The IMU repeats its last reading before the fault.
+    ImuFrozen,
+    /// The 4 force sensors of `foot` repeat their last reading before the fault.
+    ForceSensorStuck,
+    /// The 4 force sensors of `foot` read 0 N.
+    ForceSensorDead,
+    /// The encoder of `joint` reads `magnitude` rad more than the joint's position.
+    EncoderJump,
+    /// The controller gets no new readings: the last ones again (time included).
+    DroppedTick,
+    /// The drive of `joint` delivers only `fraction` of the commanded torque.
+    WeakActuator,
+}
+
+impl FaultKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            FaultKind::ImuNan => "imu_nan",
+            FaultKind::ImuFrozen => "imu_frozen",
+            FaultKind::ForceSensorStuck => "force_sensor_stuck",
+            FaultKind::ForceSensorDead => "force_sensor_dead",
+            FaultKind::EncoderJump => "encoder_jump",
+            FaultKind::DroppedTick => "dropped_tick",
+            FaultKind::WeakActuator => "weak_actuator",
+        }
+    }
+}
+
+/// A sensor or actuator fault during `[start, start + duration)` (simulation time).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    pub kind: FaultKind,
+    /// s.
+    pub start: f64,
+    /// s.
+    pub duration: f64,
+    /// The foot of a force-sensor fault (a `[feet.<name>]` of the problem).
+    #[serde(default)]
+    pub foot: Option<String>,
+    /// The actuated joint of an encoder or actuator fault.
+    #[serde(default)]
+    pub joint: Option<String>,
+    /// `encoder_jump`: rad added to the reading.
+    #[serde(default)]
+    pub magnitude: f64,
+    /// `weak_actuator`: fraction of the commanded torque delivered, in [0, 1].
+    #[serde(default)]
+    pub fraction: f64,
+}
+
+impl Fault {
+    /// Whether the fault acts at time `t`.
+    pub fn active(&self, t: f64) -> bool {
+        t >= self.start && t < self.start + self.duration
+    }
+
+    fn validate(&self, i: usize) -> Result<(), String> {
+        let k = self.kind.name();
+        if !(self.start.is_finite() && self.start >= 0.0) {
+            return Err(format!("fault[{i}] ({k}).start = {} must be ≥ 0", self.start));
+        }
+        if !(self.duration.is_finite() && self.duration > 0.0) {
+            return Err(format!("fault[{i}] ({k}).duration = {} must be positive", self.duration));
+        }
+        let needs_foot = matches!(self.kind, FaultKind::ForceSensorStuck | FaultKind::ForceSensorDead);
+        let needs_joint = matches!(self.kind, FaultKind::EncoderJump | FaultKind::WeakActuator);
+        match (&self.foot, needs_foot) {
+            (None, true) => return Err(format!("fault[{i}] ({k}) needs `foot`")),
+            (Some(_), false) => return Err(format!("fault[{i}] ({k}) takes no `foot`")),
+            _ => {}
+        }
+        match (&self.joint, needs_joint) {
+            (None, true) => return Err(format!("fault[{i}] ({k}) needs `joint`")),
+            (Some(_), false) => return Err(format!("fault[{i}] ({k}) takes no `joint`")),
+            _ => {}
+        }
+        if self.kind == FaultKind::EncoderJump && !(self.magnitude.is_finite() && self.magnitude.abs() <= 10.0) {
+            return Err(format!("fault[{i}] ({k}).magnitude = {} must be finite, |·| ≤ 10 rad", self.magnitude));
+        }
+        if self.kind != FaultKind::EncoderJump && self.magnitude != 0.0 {
+            return Err(format!("fault[{i}] ({k}) takes no `magnitude`"));
+        }
+        if self.kind == FaultKind::WeakActuator && !(0.0..=1.0).contains(&self.fraction) {
+            return Err(format!("fault[{i}] ({k}).fraction = {} must be in [0, 1]", self.fraction));
+        }
+        if self.kind != FaultKind::WeakActuator && self.fraction != 0.0 {
+            return Err(format!("fault[{i}] ({k}) takes no `fraction`"));
+        }
+        Ok(())
+    }
+}
+
 /// Every plant perturbation; the default is none.
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -127,6 +237,7 @@ pub struct PlantPerturbations {
     pub actuation: ActuationDelay,
     pub sensing: SensingDelay,
     pub push: Vec<Push>,
+    pub fault: Vec<Fault>,
 }
 
 impl PlantPerturbations {
@@ -177,6 +288,9 @@ impl PlantPerturbations {
             if !(push.duration.is_finite() && push.duration >= 0.0) {
                 return Err(format!("push[{i}].duration = {} must be ≥ 0", push.duration));
             }
+        }
+        for (i, f) in self.fault.iter().enumerate() {
+            f.validate(i)?;
         }
         Ok(())
     }
