@@ -9,7 +9,7 @@
 //! | readings | not refreshed (the sensor time did not advance: a dropped tick) | the stale readings are used again, counted |
 //! | IMU | a non-finite value, an orientation that is not a unit quaternion, \|ω\| or \|a\| beyond [`FaultMonitorSettings::max_angular_velocity`] / [`FaultMonitorSettings::max_acceleration`], or every value bit-identical for [`FaultMonitorSettings::frozen_ticks`] ticks | the last valid orientation is held, the angular velocity is zero |
 //! | encoder | a non-finite value; a jump: a velocity beyond [`FaultMonitorSettings::jump_velocity_factor`] × the URDF velocity limit | non-finite: the last valid position is held; a jump: its size is estimated (the reading minus the position predicted from the last valid one) and compensated from then on, until the opposite jump |
-//! | foot force sensors | a non-finite value, a reading below [`FaultMonitorSettings::min_sensor_force`] or above [`FaultMonitorSettings::max_foot_force_weights`] body weights, four loaded readings bit-identical for `frozen_ticks` ticks (stuck), or a foot the reference puts alone on the ground reading less than [`FaultMonitorSettings::support_weight_fraction`] of the body weight for [`FaultMonitorSettings::inconsistent_ticks`] ticks (dead, or inconsistent with the kinematics) | the foot's readings are replaced by the reference's load on that foot (the body weight on a single support foot, half of it in double support, none in swing), and the measured CoP by the reference CoP: the DCM and admittance feedback (2.18)–(2.19) stop acting on a CoP that is not measured |
+//! | foot force sensors | a non-finite value, a reading below [`FaultMonitorSettings::min_sensor_force`] or above [`FaultMonitorSettings::max_foot_force_weights`] body weights, four loaded readings bit-identical for `frozen_ticks` ticks (stuck), or a foot the reference puts alone on the ground reading less than [`FaultMonitorSettings::support_weight_fraction`] of the body weight for [`FaultMonitorSettings::inconsistent_ticks`] ticks while all the feet together read less than half of it (dead, or inconsistent with the kinematics; an early touch-down of the other foot carries the weight and is not a fault) | the foot's readings are replaced by the reference's load on that foot (the body weight on a single support foot, half of it in double support, none in swing), and the measured CoP by the reference CoP: the DCM and admittance feedback (2.18)–(2.19) stop acting on a CoP that is not measured |
 //!
 //! A signal is valid again after [`FaultMonitorSettings::recovery_ticks`] consecutive good
 //! ticks. Every fault episode is recorded ([`FaultEvent`]: signal, kind, start, end, ticks,
@@ -388,8 +388,13 @@ impl FaultMonitor {
                 }
             }
         }
-        // Foot force sensors.
+        // Foot force sensors. A foot the reference puts alone on the ground that reads little is
+        // only suspect when the weight is nowhere else either: an early touch-down of the other
+        // foot (a push, a stumble) moves the weight onto it, and that is not a sensor fault.
         let weight = self.body_weight;
+        let all_feet: f64 = if sizes_ok { raw.foot_forces.iter().flatten().sum() } else { 0.0 };
+        let weight_missing = all_feet < 0.5 * weight;
+        #[allow(clippy::needless_range_loop)] // k indexes five per-foot arrays and names the foot
         for k in 0..self.feet.len() {
             let f = if sizes_ok { raw.foot_forces[k] } else { [f64::NAN; 4] };
             let total: f64 = f.iter().sum();
@@ -403,8 +408,11 @@ impl FaultMonitor {
                 0
             };
             let alone = sizes_ok && reference_load[k] >= 0.999;
-            self.feet_low[k] =
-                if alone && total < s.support_weight_fraction * weight { self.feet_low[k] + 1 } else { 0 };
+            self.feet_low[k] = if alone && weight_missing && total < s.support_weight_fraction * weight {
+                self.feet_low[k] + 1
+            } else {
+                0
+            };
             let bad = if f.iter().any(|x| !x.is_finite()) {
                 Some(FaultKind::NonFinite)
             } else if f.iter().any(|&x| x < s.min_sensor_force) || total > s.max_foot_force_weights * weight {

@@ -171,6 +171,9 @@ fn a_dead_support_foot_is_inconsistent_with_the_reference_and_out_of_range_is_re
     let mut m = monitor(&model);
     for k in 0..200 {
         let mut r = readings(&model, k);
+        // Foot 1 in swing reads nothing; foot 0 dies at tick 50, and between 80 and 100 foot 1
+        // touches down early and takes the weight.
+        r.foot_forces[1] = if (80..100).contains(&k) { [400.0; 4] } else { [0.0; 4] };
         if k >= 50 {
             r.foot_forces[0] = [0.0; 4];
         }

@@ -62,6 +62,37 @@ fn play_refuses_an_artifact_of_another_model_and_bad_files() {
 }
 
 #[test]
+fn nonsense_on_the_command_line_is_refused_with_the_valid_range() {
+    let refused = |args: &[&str], needles: &[&str]| {
+        let out = exo_run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        for n in needles {
+            assert!(err.contains(n), "{args:?}: `{n}` not in {err}");
+        }
+    };
+    for d in ["nan", "inf", "0", "-5", "86401", "1e9", "ten"] {
+        refused(&["play", "generated/flatfoot.bin", &format!("--duration={d}")], &["--duration", "86400"]);
+    }
+    refused(&["play", "generated/flatfoot.bin", "--controller", "pid"], &["pid", "passive", "tr", "op"]);
+    refused(&["play", "generated/flatfoot.bin", "--set", "patient.mas_scale=1.1"], &["mas_scale", "mass_scale"]);
+    refused(&["play", "generated/flatfoot.bin", "--gain", "pd_kpp=3"], &["pd_kpp", "pd_kp"]);
+    refused(
+        &["play", "generated/flatfoot.bin", "--set", "fault=[{kind=\"imu_nan\",start=1,duration=-1}]"],
+        &["fault[0]", "imu_nan", "duration"],
+    );
+    refused(
+        &[
+            "play",
+            "generated/flatfoot.bin",
+            "--set",
+            "fault=[{kind=\"encoder_jump\",start=1,duration=1,joint=\"elbow\",magnitude=0.1}]",
+        ],
+        &["fault[0]", "elbow"],
+    );
+}
+
+#[test]
 fn play_walks_with_the_patient_mass_off_by_ten_percent() {
     for scale in ["0.9", "1.1"] {
         let set = format!("patient.mass_scale={scale}");

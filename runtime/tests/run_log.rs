@@ -121,6 +121,14 @@ fn record(d: &Tick) -> TickRecord<'_> {
         estimator: d.estimator,
         tick_duration_us: d.duration_us,
         virtual_guides: d.vg,
+        faults: exo_run::run_log::FaultRecord {
+            stale: d.time_ns.is_multiple_of(3),
+            imu: d.vg.pulls_on_ground,
+            encoders: d.time_ns % 7,
+            feet: 2,
+            torque_clamped: 1,
+            torque_non_finite: 0,
+        },
     }
 }
 
@@ -192,6 +200,10 @@ fn expected(topic: &str, k: u64) -> Value {
             "split": d.vg.split, "step": d.vg.step, "sigma": d.vg.sigma, "sigma_dot": d.vg.sigma_dot,
             "sigma_dot_patient": d.vg.sigma_dot_patient, "length": d.vg.length, "t_r": d.vg.t_r,
             "rate": d.vg.rate, "pulls_on_ground": d.vg.pulls_on_ground,
+        }),
+        "/faults" => json!({
+            "stale": d.time_ns.is_multiple_of(3), "imu": d.vg.pulls_on_ground, "encoders": d.time_ns % 7, "feet": 2,
+            "torque_clamped": 1, "torque_non_finite": 0,
         }),
         other => panic!("unexpected topic {other}"),
     }
