@@ -7,7 +7,7 @@
 //! | signal | detected | reaction |
 //! |---|---|---|
 //! | readings | not refreshed (the sensor time did not advance: a dropped tick) | the stale readings are used again, counted |
-//! | IMU | a non-finite value, an orientation that is not a unit quaternion, \|ω\| or \|a\| beyond [`FaultMonitorSettings::max_angular_velocity`] / [`FaultMonitorSettings::max_acceleration`], or every value bit-identical for [`FaultMonitorSettings::frozen_ticks`] ticks | the last valid orientation is held, the angular velocity is zero |
+//! | IMU | a non-finite value, an orientation that is not a unit quaternion, \|ω\| or \|a\| beyond [`FaultMonitorSettings::max_angular_velocity`] / [`FaultMonitorSettings::max_acceleration`], or every value bit-identical for [`FaultMonitorSettings::frozen_ticks`] ticks | with [`FaultMonitor::with_leg_odometry`], the orientation from the support sole (heading held, roll and pitch the reference's) through the encoders' kinematics, ω its finite difference; without, the last valid orientation held, ω zero |
 //! | encoder | a non-finite value; a jump: a velocity beyond [`FaultMonitorSettings::jump_velocity_factor`] × the URDF velocity limit | non-finite: the last valid position is held; a jump: its size is estimated (the reading minus the position predicted from the last valid one) and compensated from then on, until the opposite jump |
 //! | foot force sensors | a non-finite value, a reading below [`FaultMonitorSettings::min_sensor_force`] or above [`FaultMonitorSettings::max_foot_force_weights`] body weights, four loaded readings bit-identical for `frozen_ticks` ticks (stuck), or a foot the reference puts alone on the ground reading less than [`FaultMonitorSettings::support_weight_fraction`] of the body weight for [`FaultMonitorSettings::inconsistent_ticks`] ticks while all the feet together read less than half of it (dead, or inconsistent with the kinematics; an early touch-down of the other foot carries the weight and is not a fault) | the foot's readings are replaced by the reference's load on that foot (the body weight on a single support foot, half of it in double support, none in swing), and the measured CoP by the reference CoP: the DCM and admittance feedback (2.18)–(2.19) stop acting on a CoP that is not measured |
 //!
@@ -18,9 +18,11 @@
 //! The monitor allocates only in [`FaultMonitor::new`]: the cleaned readings, the last valid
 //! ones, and room for [`FaultMonitor::MAX_EVENTS`] episodes (more are counted, not kept).
 
-use exo_model::Model;
+use exo_model::spatial::Mat3;
+use exo_model::{Data, FrameId, Model, forward_kinematics, frame_placement};
 
 use crate::plant::SensorReadings;
+use crate::plant::convert::{mat_to_quat, quat_to_mat};
 
 /// Detection thresholds (defaults: docs/faults.md gives the rationale of each).
 #[derive(Clone, Debug, PartialEq)]
@@ -107,7 +109,7 @@ impl FaultEvent {
     pub fn reaction(&self) -> &'static str {
         match (self.signal, self.kind) {
             (Signal::Readings, _) => "the previous readings are used again",
-            (Signal::Imu, _) => "the last valid IMU orientation is held, angular velocity zero",
+            (Signal::Imu, _) => "orientation from the support sole by leg odometry (or held)",
             (Signal::Encoder(_), FaultKind::Jump) => "the jump is estimated and compensated",
             (Signal::Encoder(_), _) => "the last valid encoder position is held",
             (Signal::FootForces(_), _) => "the foot's load comes from the reference, CoP feedback off",
@@ -165,6 +167,24 @@ pub struct FaultMonitor {
     started: bool,
     /// Time of the last refreshed readings.
     last_valid_time: f64,
+    /// The IMU substitute: the model, its kinematics workspace, the IMU and sole frames, the
+    /// support sole's world orientation (from the last valid IMU reading, or carried over).
+    kinematics: Option<ImuSubstitute>,
+}
+
+/// What replaces a faulty IMU: the support sole's world orientation, known from the last valid
+/// IMU reading and held while the sole is on the ground, composed with the kinematics of the
+/// encoders (leg odometry of the orientation).
+#[derive(Clone, Debug)]
+struct ImuSubstitute {
+    model: Model,
+    data: Data<f64>,
+    q: Vec<f64>,
+    imu: FrameId,
+    soles: Vec<FrameId>,
+    support: usize,
+    sole_world: Option<Mat3<f64>>,
+    previous: Option<Mat3<f64>>,
 }
 
 impl FaultMonitor {
@@ -207,7 +227,29 @@ impl FaultMonitor {
             dropped_events: 0,
             started: false,
             last_valid_time: 0.0,
+            kinematics: None,
         }
+    }
+
+    /// With the IMU frame and the soles' frames (in foot order), a faulty IMU is replaced by
+    /// the orientation of the support sole, held from the last valid reading, through the
+    /// kinematics of the encoders, instead of the last valid IMU orientation; the angular
+    /// velocity is the finite difference of that orientation. Exact while the support sole stays
+    /// flat on the ground (not on a heel or toe edge, where it pitches).
+    pub fn with_leg_odometry(mut self, model: &Model, imu: FrameId, soles: &[FrameId]) -> Self {
+        let mut q = model.neutral();
+        q[..6].fill(0.0);
+        self.kinematics = Some(ImuSubstitute {
+            model: model.clone(),
+            data: Data::new(model),
+            q,
+            imu,
+            soles: soles.to_vec(),
+            support: 0,
+            sole_world: None,
+            previous: None,
+        });
+        self
     }
 
     /// The fault episodes so far (at most [`FaultMonitor::MAX_EVENTS`]).
@@ -269,12 +311,21 @@ impl FaultMonitor {
     }
 
     /// Checks the raw readings of the tick at time `t` ([`FaultMonitor::cleaned`] then has the
-    /// cleaned readings) and returns this tick's flags.
+    /// cleaned readings) and returns this tick's flags. `support` and `reference_q` are the
+    /// reference's support foot and configuration (for the IMU substitute of
+    /// [`FaultMonitor::with_leg_odometry`]).
     /// `reference_load[k]` is the fraction of the body weight the reference puts on foot k
     /// (1 alone on the ground, ½ in double support, 0 in swing). Allocation-free; the sizes of
     /// `raw` must be those of the plant the monitor was made for (else every signal is refused
     /// as non-finite would be: held at its last valid value).
-    pub fn check(&mut self, raw: &SensorReadings, t: f64, reference_load: &[f64]) -> FaultFlags {
+    pub fn check(
+        &mut self,
+        raw: &SensorReadings,
+        t: f64,
+        reference_load: &[f64],
+        support: usize,
+        reference_q: &[f64],
+    ) -> FaultFlags {
         let s = &self.settings;
         let (rec, n) = (s.recovery_ticks, self.velocity_limit.len());
         let sizes_ok = raw.encoder_position.len() == n
@@ -316,6 +367,7 @@ impl FaultMonitor {
         };
         flags.imu = Self::track(&mut self.imu, imu_bad, Signal::Imu, t, rec, events, dropped);
         if flags.imu {
+            // Replaced below (after the encoders) when leg odometry is available.
             self.clean.imu_orientation = self.last_valid.imu_orientation;
             self.clean.imu_angular_velocity = [0.0; 3];
             self.clean.imu_acceleration = self.last_valid.imu_acceleration;
@@ -387,6 +439,52 @@ impl FaultMonitor {
                     }
                 }
             }
+        }
+        // The IMU substitute (leg odometry of the orientation), from the cleaned encoders.
+        if let Some(k) = self.kinematics.as_mut()
+            && k.soles.len() == self.feet.len()
+            && support < k.soles.len()
+        {
+            for (i, j) in k.model.actuated().enumerate() {
+                if i < n {
+                    k.q[j.idx] = self.clean.encoder_position[i];
+                }
+            }
+            forward_kinematics(&k.model, &mut k.data, &k.q);
+            let base_imu = frame_placement(&k.model, &k.data, k.imu).rot;
+            let base_sole = frame_placement(&k.model, &k.data, k.soles[support]).rot;
+            let imu_world = quat_to_mat(self.clean.imu_orientation);
+            if flags.imu {
+                // The support sole's heading held (re-anchored from the substitute when the
+                // support changes); its roll and pitch the reference's (flat, or pitching about
+                // a heel or toe edge as planned).
+                let held = match k.sole_world {
+                    Some(r) if k.support == support => r,
+                    _ => k.previous.unwrap_or(imu_world).mul_mat(&base_imu.transpose()).mul_mat(&base_sole),
+                };
+                k.sole_world = Some(held);
+                let planned = if reference_q.len() == k.q.len() && reference_q.iter().all(|x| x.is_finite()) {
+                    forward_kinematics(&k.model, &mut k.data, reference_q);
+                    let r = frame_placement(&k.model, &k.data, k.soles[support]).rot;
+                    let [roll, pitch, yaw] = r.to_rpy();
+                    Mat3::from_rpy(roll, pitch, yaw + (held.to_rpy()[2] - yaw))
+                } else {
+                    held
+                };
+                let imu_now = planned.mul_mat(&base_sole.transpose()).mul_mat(&base_imu);
+                self.clean.imu_orientation = mat_to_quat(&imu_now);
+                // ω in the IMU frame from the change of orientation over the tick.
+                if let Some(prev) = k.previous {
+                    let d = prev.transpose().mul_mat(&imu_now);
+                    let w = [d.0[2][1] - d.0[1][2], d.0[0][2] - d.0[2][0], d.0[1][0] - d.0[0][1]];
+                    self.clean.imu_angular_velocity = w.map(|x| 0.5 * x / self.dt);
+                }
+                k.previous = Some(imu_now);
+            } else {
+                k.sole_world = Some(imu_world.mul_mat(&base_imu.transpose()).mul_mat(&base_sole));
+                k.previous = Some(imu_world);
+            }
+            k.support = support;
         }
         // Foot force sensors. A foot the reference puts alone on the ground that reads little is
         // only suspect when the weight is nowhere else either: an early touch-down of the other

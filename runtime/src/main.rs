@@ -303,9 +303,9 @@ fn bench_tick(
         );
     } else {
         let what = match controller {
-            ControllerArg::Passive => "estimator + SoT1 + PD",
-            ControllerArg::Tr => "estimator + Virtual Guides + TR + SoT2 + PD",
-            ControllerArg::Op => "estimator + Virtual Guides + OP (Algorithm 1) + SoT2 + PD",
+            ControllerArg::Passive => "fault monitor + estimator + SoT1 + PD",
+            ControllerArg::Tr => "fault monitor + estimator + Virtual Guides + TR + SoT2 + PD",
+            ControllerArg::Op => "fault monitor + estimator + Virtual Guides + OP (Algorithm 1) + SoT2 + PD",
         };
         println!("controller tick ({what}) over {} ticks of {origin}, {repeats} walks:", best.len());
         println!(

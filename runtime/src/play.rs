@@ -104,7 +104,7 @@ impl ControllerKind {
     }
 }
 
-/// Tick-time statistics [µs] of estimator + controller.
+/// Tick-time statistics [µs] of fault monitor + estimator + controller.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct TickStats {
     pub mean: f64,
@@ -253,7 +253,7 @@ pub struct PlaySummary {
     pub faults_not_listed: usize,
     /// Per single-support step of the rehabilitation controller (empty for `passive`).
     pub per_step: Vec<StepRecord>,
-    /// Duration of every tick [µs] (estimator + controller), for `bench tick`; empty unless
+    /// Duration of every tick [µs] (fault monitor + estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
@@ -468,6 +468,16 @@ pub fn play(
         dt,
         plant.total_mass() * exo_model::model::STANDARD_GRAVITY,
         FaultMonitorSettings::default(),
+    )
+    .with_leg_odometry(
+        model,
+        model
+            .frame_id(&plant_settings.imu_frame)
+            .ok_or_else(|| setup(format!("no IMU frame `{}`", plant_settings.imu_frame)))?,
+        &feet
+            .iter()
+            .map(|f| model.frame_id(&f.frame).ok_or_else(|| setup(format!("no sole frame `{}`", f.frame))))
+            .collect::<Result<Vec<_>, _>>()?,
     );
     let mut reference_load = vec![0.0; feet.len()];
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
@@ -514,11 +524,12 @@ pub fn play(
         // instead of 2 cm).
         // The fault monitor between the sensors and the estimator (docs/faults.md): what the
         // estimator and the controller see is finite and in range.
+        let start = Instant::now();
         reference_load.fill(0.0);
         for &k in &r.contacts {
             reference_load[k] = 1.0 / r.contacts.len() as f64;
         }
-        let flags = monitor.check(plant.sensors(), t, &reference_load);
+        let flags = monitor.check(plant.sensors(), t, &reference_load, r.contacts[0], &r.q);
         let sensors = monitor.cleaned();
         let load = |k: usize| sensors.foot_forces[k].iter().sum::<f64>();
         let loaded = |k: usize| load(k) >= threshold;
@@ -530,7 +541,6 @@ pub fn play(
         }
         let support = r.contacts[c];
         let point = r.contact_kinds[c].point(feet[support].length);
-        let start = Instant::now();
         let est = match estimator.update_at(sensors, support, point) {
             Ok(e) => e,
             Err(e) => {

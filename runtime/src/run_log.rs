@@ -196,7 +196,7 @@ pub struct SotStatusRecord {
 pub struct FaultRecord {
     /// The readings were not refreshed (a dropped tick).
     pub stale: bool,
-    /// The IMU is faulty (its last valid orientation is held).
+    /// The IMU is faulty (its orientation comes from leg odometry, docs/faults.md).
     pub imu: bool,
     /// Bit k: actuated joint k's encoder is faulty or compensated.
     pub encoders: u64,
@@ -756,7 +756,7 @@ fn schema(ch: Channel, config: &RunLogConfig) -> (&'static str, Value) {
                 "Sensor faults detected and torques limited at this tick (docs/faults.md)",
                 vec![
                     ("stale".into(), boolean("the readings were not refreshed (a dropped tick)")),
-                    ("imu".into(), boolean("the IMU is faulty: its last valid orientation is held")),
+                    ("imu".into(), boolean("the IMU is faulty: its orientation comes from leg odometry")),
                     ("encoders".into(), integer("bit k: actuated joint k's encoder is faulty or compensated")),
                     ("feet".into(), integer("bit k: foot k's force sensors are replaced by the reference's load")),
                     ("torque_clamped".into(), integer("joint torques clamped to their URDF effort limit")),

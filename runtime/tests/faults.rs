@@ -37,7 +37,7 @@ fn good_readings_pass_unchanged_and_raise_nothing() {
     let mut m = monitor(&model);
     for k in 0..2000 {
         let r = readings(&model, k);
-        let flags = m.check(&r, r.time, &[0.5, 0.5]);
+        let flags = m.check(&r, r.time, &[0.5, 0.5], 0, &[]);
         assert_eq!(flags, Default::default(), "tick {k}");
         assert_eq!(m.cleaned(), &r, "tick {k}");
     }
@@ -57,7 +57,7 @@ fn a_nan_imu_is_held_at_its_last_valid_orientation_then_trusted_again() {
             r.imu_orientation = [f64::NAN; 4];
             r.imu_angular_velocity[1] = f64::NAN;
         }
-        let flags = m.check(&r, r.time, &[0.5, 0.5]);
+        let flags = m.check(&r, r.time, &[0.5, 0.5], 0, &[]);
         let c = m.cleaned();
         assert!(c.imu_orientation.iter().chain(&c.imu_angular_velocity).all(|x| x.is_finite()), "tick {k}");
         if k == 99 {
@@ -92,7 +92,7 @@ fn a_frozen_imu_and_a_stuck_loaded_foot_are_detected_after_frozen_ticks() {
             r.imu_acceleration = frozen.imu_acceleration;
             r.foot_forces[1] = frozen.foot_forces[1];
         }
-        let flags = m.check(&r, r.time, &[0.5, 0.5]);
+        let flags = m.check(&r, r.time, &[0.5, 0.5], 0, &[]);
         // The readings of tick 99 repeat from tick 100: the 20th repetition is tick 119.
         let detected = k >= 99 + s.frozen_ticks;
         assert_eq!(flags.imu, detected, "tick {k}");
@@ -124,7 +124,7 @@ fn an_encoder_jump_is_compensated_until_the_opposite_jump() {
         if k == 100 || k == 300 {
             r.encoder_velocity[j] += if k == 100 { 0.2 } else { -0.2 } / DT;
         }
-        let flags = m.check(&r, r.time, &[0.5, 0.5]);
+        let flags = m.check(&r, r.time, &[0.5, 0.5], 0, &[]);
         let c = m.cleaned();
         assert!((c.encoder_position[j] - truth).abs() < 1e-9, "tick {k}: {} vs {truth}", c.encoder_position[j]);
         assert!((c.encoder_velocity[j] - 1.0).abs() < 1e-9, "tick {k}: {}", c.encoder_velocity[j]);
@@ -151,7 +151,7 @@ fn stale_readings_are_counted_and_the_velocity_after_them_spans_the_gap() {
             // The drive differences across the gap: 11 ticks of motion in one.
             r.encoder_velocity = vec![11.0; r.encoder_velocity.len()];
         }
-        let flags = m.check(&r, k as f64 * DT, &[0.5, 0.5]);
+        let flags = m.check(&r, k as f64 * DT, &[0.5, 0.5], 0, &[]);
         assert_eq!(flags.stale, stale, "tick {k}");
         assert_eq!(flags.encoders, 0, "tick {k}: the gap is not a jump");
         if k == 60 {
@@ -181,7 +181,7 @@ fn a_dead_support_foot_is_inconsistent_with_the_reference_and_out_of_range_is_re
             r.foot_forces[1][2] = -500.0;
         }
         // Foot 0 alone on the ground per the reference.
-        let flags = m.check(&r, r.time, &[1.0, 0.0]);
+        let flags = m.check(&r, r.time, &[1.0, 0.0], 0, &[]);
         assert_eq!(flags.feet & 1 != 0, k >= 49 + s.inconsistent_ticks, "tick {k}");
         if flags.feet & 1 != 0 {
             assert_eq!(m.cleaned().foot_forces[0], [0.25 * WEIGHT; 4]);
@@ -211,10 +211,10 @@ fn the_monitor_does_not_allocate_per_tick() {
             r
         })
         .collect();
-    m.check(&rs[0], 0.0, &[0.5, 0.5]);
+    m.check(&rs[0], 0.0, &[0.5, 0.5], 0, &[]);
     let before = common::allocations();
     for r in &rs[1..] {
-        m.check(r, r.time, &[0.5, 0.5]);
+        m.check(r, r.time, &[0.5, 0.5], 0, &[]);
     }
     assert_eq!(common::allocations(), before);
 }
@@ -234,20 +234,24 @@ fn faulty_walk(gait: &str, kind: ControllerKind, fault: &str, log: Option<std::p
 }
 
 #[test]
-fn a_half_second_imu_failure_is_detected_survived_and_no_torque_leaves_the_urdf_limits() {
+fn an_imu_failure_is_walked_through_and_no_torque_leaves_the_urdf_limits() {
+    // Two seconds without IMU (leg odometry of the orientation carries the walk), then 100 ms of
+    // stale readings, which make the torque clamp act.
     let dir = std::env::temp_dir().join(format!("exo-faults-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("imu_nan.mcap");
     let s = faulty_walk(
         "flatfoot",
         ControllerKind::Passive,
-        "kind = \"imu_nan\"\nstart = 3.0\nduration = 0.5",
+        "kind = \"imu_nan\"\nstart = 3.0\nduration = 2.0\n[[fault]]\nkind = \"dropped_tick\"\nstart = 6.0\nduration = 0.1",
         Some(log.clone()),
     );
     assert!(!s.fell && s.stopped.is_none(), "{s:?}");
+    assert!(s.max_com_error_m < 0.1, "{}", s.max_com_error_m);
     let imu = s.faults.iter().find(|f| f.signal == "imu").expect("the IMU fault is reported");
     assert_eq!(imu.detected_at_s, 3.0);
-    assert!(imu.recovered_at_s.is_some_and(|t| t > 3.5 && t < 3.6), "{imu:?}");
+    assert!(imu.recovered_at_s.is_some_and(|t| t > 5.0 && t < 5.1), "{imu:?}");
+    assert!(s.faults.iter().any(|f| f.signal == "readings" && f.ticks == 100), "{:?}", s.faults);
     assert_eq!(s.torque_non_finite_ticks, 0);
     // Every torque of the log within its URDF effort limit: read back from `/control/tau`.
     let model = common::model();
@@ -281,6 +285,7 @@ fn a_half_second_imu_failure_is_detected_survived_and_no_torque_leaves_the_urdf_
 fn sensor_faults_are_survived_in_every_mode_on_both_gaits() {
     // Faults the monitor detects and reacts to (docs/faults.md has the whole table).
     let cases = [
+        ("kind = \"imu_nan\"\nstart = 3.0\nduration = 2.0", "imu"),
         ("kind = \"force_sensor_dead\"\nfoot = \"left\"\nstart = 3.0\nduration = 1.0", "force sensors left"),
         (
             "kind = \"encoder_jump\"\njoint = \"left_knee\"\nmagnitude = 0.1\nstart = 3.0\nduration = 1.0",
