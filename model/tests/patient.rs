@@ -471,6 +471,44 @@ fn bad_inputs_give_documented_errors() {
     }
 }
 
+#[test]
+fn bad_actuators_in_the_exoskeleton_file_are_refused_naming_the_field() {
+    // The first joint's `actuator = { rotor_inertia = 1.0e-4, gear_ratio = 100.0 }` edited.
+    let exo = std::fs::read_to_string(problem_dir().join("exoskeleton.toml")).unwrap();
+    let original = "actuator = { rotor_inertia = 1.0e-4, gear_ratio = 100.0 }";
+    assert!(exo.contains(original));
+    let cases = [
+        ("negative-rotor", "actuator = { rotor_inertia = -1.0e-4, gear_ratio = 100.0 }", "rotor_inertia"),
+        ("nan-rotor", "actuator = { rotor_inertia = nan, gear_ratio = 100.0 }", "rotor_inertia"),
+        ("zero-ratio", "actuator = { rotor_inertia = 1.0e-4, gear_ratio = 0.0 }", "gear_ratio"),
+        ("negative-ratio", "actuator = { rotor_inertia = 1.0e-4, gear_ratio = -50.0 }", "gear_ratio"),
+        ("inf-ratio", "actuator = { rotor_inertia = 1.0e-4, gear_ratio = inf }", "gear_ratio"),
+    ];
+    for (name, edited, field) in cases {
+        let dir = scratch(&format!("actuator-{name}"));
+        std::fs::write(dir.join("exoskeleton.toml"), exo.replacen(original, edited, 1)).unwrap();
+        std::fs::copy(default_patient(), dir.join("patient.toml")).unwrap();
+        match load_patient(&dir.join("patient.toml")) {
+            Err(PatientError::InvalidValue { path, field: f, .. }) => {
+                assert!(path.ends_with("exoskeleton.toml"), "{name}: {path:?}");
+                assert!(f.ends_with(&format!("actuator.{field}")), "{name}: {f}");
+            }
+            other => panic!("{name}: {other:?}"),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    // A zero rotor inertia is a drive without reflected inertia, not an error.
+    let dir = scratch("actuator-zero-rotor");
+    std::fs::write(
+        dir.join("exoskeleton.toml"),
+        exo.replacen(original, "actuator = { rotor_inertia = 0.0, gear_ratio = 100.0 }", 1),
+    )
+    .unwrap();
+    std::fs::copy(default_patient(), dir.join("patient.toml")).unwrap();
+    assert!(load_patient(&dir.join("patient.toml")).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// "Both load in other URDF tools": urdfdom's `check_urdf` (Debian package
 /// `liburdfdom-tools`), when installed.
 #[test]
