@@ -154,4 +154,5 @@ pub fn at_q_plus_minus<T>(
     exo_model::forward_kinematics(model, data, &qs);
     (plus, f(data))
 }
+pub mod fuzz;
 pub mod independent;
