@@ -108,6 +108,11 @@ fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelE
     Ok(out)
 }
 
+/// Whether every number of an `<origin>` is finite.
+fn finite_pose(o: &urdf_rs::Pose) -> bool {
+    o.xyz.iter().chain(o.rpy.iter()).all(|x| x.is_finite())
+}
+
 fn pose(o: &urdf_rs::Pose) -> Transform<f64> {
     Transform { rot: Mat3::from_rpy(o.rpy[0], o.rpy[1], o.rpy[2]), trans: Vec3([o.xyz[0], o.xyz[1], o.xyz[2]]) }
 }
@@ -144,6 +149,12 @@ fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<Inertia<f64>, ModelE
         return Err(ModelError::Malformed {
             path: path.to_string(),
             message: format!("link `{}`: non-finite mass or inertia", link.name),
+        });
+    }
+    if !finite_pose(&inertial.origin) {
+        return Err(ModelError::Malformed {
+            path: path.to_string(),
+            message: format!("link `{}`: non-finite <inertial> <origin>", link.name),
         });
     }
     if m == 0.0 && all_zero {
@@ -361,6 +372,13 @@ impl Walk<'_> {
         for &jk in &self.children[link] {
             let j = &self.robot.joints[jk];
             let child = self.link_index[j.child.link.as_str()];
+            if !finite_pose(&j.origin) {
+                return Err(ModelError::BadJoint {
+                    path: p(),
+                    joint: j.name.clone(),
+                    message: "non-finite <origin>".into(),
+                });
+            }
             let x_body_joint = x_body_link.compose(&pose(&j.origin));
             let kind = match j.joint_type {
                 urdf_rs::JointType::Fixed => {

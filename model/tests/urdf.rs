@@ -755,3 +755,28 @@ fn the_messy_robot_fixture_loads_with_the_physics_of_an_independent_reading() {
     let text = std::fs::read_to_string(&path).unwrap();
     check_against_independent_reading(&text, "messy_robot.urdf", 7);
 }
+
+/// Found by `fuzz_urdf`: a NaN or infinite number in a joint's or an inertial's `<origin>` was
+/// accepted, and reached the merged inertias as NaN (a massless frame at an infinite offset).
+#[test]
+fn non_finite_origins_are_refused() {
+    let link = |name: &str, origin: &str| {
+        format!(
+            r#"<link name="{name}"><inertial><origin {origin}/><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>"#
+        )
+    };
+    let joint = |origin: &str| {
+        format!(
+            r#"<joint name="j" type="fixed"><origin {origin}/><parent link="a"/><child link="b"/></joint><link name="b"/>"#
+        )
+    };
+    for bad in [r#"xyz="inf 0 0""#, r#"xyz="0 nan 0""#, r#"rpy="0 0 -inf""#, r#"xyz="0 0 1e309""#] {
+        let e = err(&robot(&format!("{}{}", link("a", ""), joint(bad))));
+        assert!(e.starts_with("bad.urdf: joint `j`: non-finite <origin>"), "{bad}: {e}");
+        let e = err(&robot(&link("a", bad)));
+        assert!(e.starts_with("bad.urdf: ") && e.contains("link `a`: non-finite <inertial> <origin>"), "{bad}: {e}");
+    }
+    assert!(
+        parse_urdf(&robot(&format!("{}{}", link("a", ""), joint(r#"xyz="1 2 3""#))), "ok", BaseKind::Floating).is_ok()
+    );
+}
