@@ -53,6 +53,15 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
             return Err(ModelError::Duplicate { path, what: "transmission for joint", name: t.joint });
         }
         j.armature = t.armature();
+        if !j.armature.is_finite() {
+            return Err(ModelError::Invalid {
+                path,
+                message: format!(
+                    "transmission `{}`: the reflected inertia J N² of rotor inertia {} and gear ratio {} overflows",
+                    t.name, t.rotor_inertia, t.gear_ratio
+                ),
+            });
+        }
     }
     Ok(model)
 }
@@ -111,6 +120,14 @@ fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelE
 /// Whether every number of an `<origin>` is finite.
 fn finite_pose(o: &urdf_rs::Pose) -> bool {
     o.xyz.iter().chain(o.rpy.iter()).all(|x| x.is_finite())
+}
+
+fn finite_transform(x: &Transform<f64>) -> bool {
+    x.trans.0.iter().chain(x.rot.0.iter().flatten()).all(|v| v.is_finite())
+}
+
+fn finite_inertia(i: &Inertia<f64>) -> bool {
+    i.mass.is_finite() && i.h.0.iter().chain(i.i_o.0.iter().flatten()).all(|v| v.is_finite())
 }
 
 fn pose(o: &urdf_rs::Pose) -> Transform<f64> {
@@ -194,7 +211,11 @@ fn link_inertia(link: &urdf_rs::Link, path: &str) -> Result<Inertia<f64>, ModelE
     // Inertia given at the inertial origin, in the inertial frame.
     let o = pose(&inertial.origin);
     let i_c = o.rot.mul_mat(&t).mul_mat(&o.rot.transpose());
-    Ok(Inertia::from_com(m, o.trans, i_c))
+    let out = Inertia::from_com(m, o.trans, i_c);
+    if !finite_inertia(&out) {
+        return Err(bad("the inertia about the link frame overflows (CoM offset or mass too large)".into()));
+    }
+    Ok(out)
 }
 
 fn build(robot: &urdf_rs::Robot, path: &str, base: BaseKind, limited: &HashSet<String>) -> Result<Model, ModelError> {
@@ -365,8 +386,18 @@ impl Walk<'_> {
         self.visited[link] = true;
         let l = &self.robot.links[link];
         let inertia = link_inertia(l, self.path)?;
-        if let Some(b) = body {
+        if let Some(b) = body
+            && inertia.mass != 0.0
+        {
+            // (A massless frame adds nothing; transforming its zeros far away would make NaN.)
             self.joints[b].inertia += inertia.transformed(&x_body_link);
+            if !finite_inertia(&self.joints[b].inertia) {
+                return Err(ModelError::BadInertia {
+                    path: p(),
+                    link: l.name.clone(),
+                    detail: "the inertia of its body overflows (welded too far away, or too large)".into(),
+                });
+            }
         } // else welded to the world: no effect on the dynamics
         self.frames.push(Frame { name: l.name.clone(), parent: body, placement: x_body_link });
         for &jk in &self.children[link] {
@@ -380,6 +411,13 @@ impl Walk<'_> {
                 });
             }
             let x_body_joint = x_body_link.compose(&pose(&j.origin));
+            if !finite_transform(&x_body_joint) {
+                return Err(ModelError::BadJoint {
+                    path: p(),
+                    joint: j.name.clone(),
+                    message: "its placement overflows (the fixed joints' <origin>s add up beyond f64)".into(),
+                });
+            }
             let kind = match j.joint_type {
                 urdf_rs::JointType::Fixed => {
                     self.visit(child, body, x_body_joint)?;

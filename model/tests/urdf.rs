@@ -780,3 +780,46 @@ fn non_finite_origins_are_refused() {
         parse_urdf(&robot(&format!("{}{}", link("a", ""), joint(r#"xyz="1 2 3""#))), "ok", BaseKind::Floating).is_ok()
     );
 }
+
+/// Found by `fuzz_urdf`: finite numbers whose products overflow (a CoM at 1e308 m, fixed
+/// joints whose offsets add up beyond f64, a gear ratio of 1e308) made infinite inertias,
+/// placements and armatures in a model the loader returned.
+#[test]
+fn overflowing_numbers_are_refused() {
+    let inertial = |xyz: &str| {
+        format!(
+            r#"<inertial><origin xyz="{xyz}"/><mass value="2"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial>"#
+        )
+    };
+    let e = err(&robot(&format!(r#"<link name="a">{}</link>"#, inertial("1e308 0 0"))));
+    assert!(
+        e.starts_with("bad.urdf: link `a`: invalid <inertia> tensor: the inertia about the link frame overflows"),
+        "{e}"
+    );
+    // Two fixed joints of 1e308 m: the second placement is beyond f64.
+    let chain = format!(
+        r#"<link name="a">{}</link><joint name="j1" type="fixed"><origin xyz="1e308 0 0"/><parent link="a"/><child link="b"/></joint><link name="b"/><joint name="j2" type="fixed"><origin xyz="1e308 0 0"/><parent link="b"/><child link="c"/></joint><link name="c"/>"#,
+        inertial("0 0 0")
+    );
+    let e = err(&robot(&chain));
+    assert!(e.starts_with("bad.urdf: joint `j2`: its placement overflows"), "{e}");
+    // A body welded 1e200 m away: its inertia about the parent body overflows.
+    let far = format!(
+        r#"<link name="a">{}</link><joint name="j1" type="fixed"><origin xyz="1e200 0 0"/><parent link="a"/><child link="b"/></joint><link name="b">{}</link>"#,
+        inertial("0 0 0"),
+        inertial("0 0 0")
+    );
+    let e = err(&robot(&far));
+    assert!(e.starts_with("bad.urdf: link `b`: invalid <inertia> tensor: the inertia of its body overflows"), "{e}");
+    let geared = |ratio: &str| {
+        format!(
+            r#"<link name="a">{}</link><joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint><link name="b">{}</link><transmission name="t"><joint name="j"/><actuator name="m"><drake:gear_ratio value="{ratio}"/><drake:rotor_inertia value="1e-4"/></actuator></transmission>"#,
+            inertial("0 0 0"),
+            inertial("0 0 0")
+        )
+    };
+    let drake = |body: String| format!(r#"<robot name="r" xmlns:drake="http://drake.mit.edu">{body}</robot>"#);
+    let e = err(&drake(geared("1e308")));
+    assert!(e.starts_with("bad.urdf: transmission `t`: the reflected inertia") && e.contains("overflows"), "{e}");
+    assert!(parse_urdf(&drake(geared("100")), "ok", BaseKind::Floating).is_ok());
+}
