@@ -572,6 +572,14 @@ fn check_limits(path: &Path, field: &str, l: &LimitSpec) -> Result<(), PatientEr
             return Err(invalid(path, format!("{field}.actuator.rotor_inertia"), "must be >= 0"));
         }
         positive(path, &format!("{field}.actuator.gear_ratio"), a.gear_ratio)?;
+        let reflected = a.rotor_inertia * a.gear_ratio * a.gear_ratio;
+        if !reflected.is_finite() {
+            return Err(invalid(
+                path,
+                format!("{field}.actuator"),
+                "the reflected inertia rotor_inertia × gear_ratio² overflows",
+            ));
+        }
     }
     Ok(())
 }
@@ -1103,6 +1111,13 @@ fn num(x: f64) -> String {
     }
 }
 
+/// [`num`], or the shortest round-trip exponent form when 9 decimals would move `x` by more
+/// than 1e-6 relative: for the values that must not round to 0 (a mass, a gear ratio of 1e-300).
+fn num_exact(x: f64) -> String {
+    let s = num(x);
+    if s.parse::<f64>().is_ok_and(|y| (y - x).abs() <= 1e-6 * x.abs()) { s } else { format!("{x:e}") }
+}
+
 fn vec3(v: &Vector3<f64>) -> String {
     format!("{} {} {}", num(v.x), num(v.y), num(v.z))
 }
@@ -1132,7 +1147,7 @@ fn emit(
         let _ = writeln!(out, "  <link name=\"{name}\">");
         let _ = writeln!(out, "    <inertial>");
         let _ = writeln!(out, "      <origin xyz=\"{}\" rpy=\"0 0 0\"/>", vec3(&b.com));
-        let _ = writeln!(out, "      <mass value=\"{}\"/>", num(b.mass));
+        let _ = writeln!(out, "      <mass value=\"{}\"/>", num_exact(b.mass));
         let _ = writeln!(
             out,
             "      <inertia ixx=\"{}\" ixy=\"{}\" ixz=\"{}\" iyy=\"{}\" iyz=\"{}\" izz=\"{}\"/>",
@@ -1200,8 +1215,8 @@ fn emit(
             let _ = writeln!(out, "    <type>transmission_interface/SimpleTransmission</type>");
             let _ = writeln!(out, "    <joint name=\"{}\"/>", jt.name);
             let _ = writeln!(out, "    <actuator name=\"{}_motor\">", jt.name);
-            let _ = writeln!(out, "      <mechanicalReduction>{}</mechanicalReduction>", num(a.gear_ratio));
-            let _ = writeln!(out, "      <drake:rotor_inertia value=\"{}\"/>", num(a.rotor_inertia));
+            let _ = writeln!(out, "      <mechanicalReduction>{}</mechanicalReduction>", num_exact(a.gear_ratio));
+            let _ = writeln!(out, "      <drake:rotor_inertia value=\"{}\"/>", num_exact(a.rotor_inertia));
             let _ = writeln!(out, "    </actuator>");
             let _ = writeln!(out, "  </transmission>");
         }

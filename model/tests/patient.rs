@@ -5,7 +5,8 @@
 //! committed URDFs instead of comparing them.
 
 use exo_model::patient::{
-    PatientError, PatientSpec, SegmentOverride, build_urdfs, check_inertia, load_patient, patient_segments, write_urdfs,
+    ExoskeletonSpec, PatientError, PatientSpec, SegmentOverride, build_urdfs, check_inertia, load_patient,
+    patient_segments, write_urdfs,
 };
 use nalgebra::{Matrix3, Vector3};
 use std::collections::BTreeMap;
@@ -536,4 +537,45 @@ fn check_urdf_accepts_both() {
         }
     }
     let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The default patient with `edit` applied to its exoskeleton file, loaded from a scratch copy.
+fn load_exo_edited(
+    name: &str,
+    edit: impl Fn(String) -> String,
+) -> Result<(PatientSpec, ExoskeletonSpec), PatientError> {
+    let dir = scratch(name);
+    std::fs::copy(default_patient(), dir.join("patient.toml")).unwrap();
+    let exo = std::fs::read_to_string(problem_dir().join("exoskeleton.toml")).unwrap();
+    std::fs::write(dir.join("exoskeleton.toml"), edit(exo)).unwrap();
+    let r = load_patient(&dir.join("patient.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+    r
+}
+
+/// Found by `fuzz_patient`: a gear ratio of 1e-300 was written to the URDF with 9 decimals, as
+/// `0`, which the URDF reader refuses; a rotor inertia of 1e308 passed the checks and its
+/// reflected inertia J N² overflowed in the URDF reader.
+#[test]
+fn tiny_and_huge_actuator_values() {
+    const HIP: &str = "actuator = { rotor_inertia = 1.0e-4, gear_ratio = 100.0 }";
+    let exo = std::fs::read_to_string(problem_dir().join("exoskeleton.toml")).unwrap();
+    assert!(exo.contains(HIP));
+    let (p, e) = load_exo_edited("tiny-gear", |t| {
+        t.replacen(HIP, "actuator = { rotor_inertia = 1.0e-4, gear_ratio = 1e-300 }", 1)
+    })
+    .unwrap();
+    let b = build_urdfs(&p, &e).unwrap();
+    assert!(b.full_urdf.contains("<mechanicalReduction>1e-300</mechanicalReduction>"));
+    exo_model::parse_urdf(&b.full_urdf, "tiny.urdf", exo_model::BaseKind::Floating).unwrap();
+    let r = load_exo_edited("huge-rotor", |t| {
+        t.replacen(HIP, "actuator = { rotor_inertia = 1e308, gear_ratio = 100.0 }", 1)
+    });
+    match r {
+        Err(e @ PatientError::InvalidValue { .. }) => {
+            let e = e.to_string();
+            assert!(e.contains("exoskeleton.toml") && e.contains("actuator") && e.contains("overflows"), "{e}");
+        }
+        other => panic!("{other:?}"),
+    }
 }
