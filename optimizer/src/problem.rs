@@ -397,7 +397,7 @@ impl Problem {
                 .filter(|&j| !model.joints[j].is_base)
                 .ok_or_else(|| invalid(&format!("posture.joints.{name}"), "no such actuated joint".into()))?;
             let joint = &model.joints[j];
-            if !(angle >= joint.limits.lower && angle <= joint.limits.upper) {
+            if !(angle.is_finite() && angle >= joint.limits.lower && angle <= joint.limits.upper) {
                 return Err(invalid(
                     &format!("posture.joints.{name}"),
                     format!("{angle} is outside the joint limits [{}, {}]", joint.limits.lower, joint.limits.upper),
@@ -452,8 +452,11 @@ impl Problem {
         let c = &spec.contact;
         positive("contact.mu", c.mu)?;
         positive("contact.max_yaw_moment", c.max_yaw_moment)?;
-        if c.min_normal_force.is_nan() || c.min_normal_force < 0.0 {
-            return Err(invalid("contact.min_normal_force", "must be ≥ 0".into()));
+        if !(c.min_normal_force.is_finite() && c.min_normal_force >= 0.0) {
+            return Err(invalid(
+                "contact.min_normal_force",
+                format!("must be finite and ≥ 0, got {}", c.min_normal_force),
+            ));
         }
         for (k, f) in feet.iter().enumerate() {
             let m = c.cop_margin;
@@ -475,8 +478,15 @@ impl Problem {
                 return Err(invalid(field, format!("empty range {r:?}")));
             }
         }
-        if !(spec.cost.torque >= 0.0 && spec.cost.velocity >= 0.0 && spec.cost.acceleration >= 0.0) {
-            return Err(invalid("cost", "weights must be ≥ 0".into()));
+        if !(b.swing_clearance.is_finite() && b.swing_clearance >= 0.0) {
+            return Err(invalid(
+                "bounds.swing_clearance",
+                format!("must be finite and ≥ 0, got {}", b.swing_clearance),
+            ));
+        }
+        let w = &spec.cost;
+        if ![w.torque, w.velocity, w.acceleration].iter().all(|w| w.is_finite() && *w >= 0.0) {
+            return Err(invalid("cost", "weights must be finite and ≥ 0".into()));
         }
         if spec.domains.is_empty() {
             return Err(invalid("domains", "no domain".into()));
@@ -559,6 +569,11 @@ impl Problem {
             };
             if let Some(h) = d.swing_height {
                 positive(&field("swing_height"), h)?;
+            }
+            if let Some(step) = d.step
+                && !step.is_finite()
+            {
+                return Err(invalid(&field("step"), format!("must be finite, got {step}")));
             }
             let contact_frames = contacts.iter().zip(&edges).map(|(&c, &e)| feet[c].edge_frame(e)).collect();
             domains.push(Domain {

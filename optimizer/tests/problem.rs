@@ -102,3 +102,20 @@ fn an_inconsistent_cycle_is_refused() {
     let e = error_of("name = \"STARTS\"", "name = \"STARTS\"\ncyclic = true");
     assert!(e.contains("exactly one single support, it holds 2"), "{e}");
 }
+
+/// Found by `fuzz_problem`: infinite cost weights, an infinite minimum normal force, a NaN or
+/// infinite swing clearance or step were accepted (the NLP then carries them).
+#[test]
+fn non_finite_numbers_are_refused() {
+    for (from, to, field) in [
+        ("acceleration = 1e-2", "acceleration = inf", "field `cost`"),
+        ("min_normal_force = 0.0", "min_normal_force = inf", "field `contact.min_normal_force`"),
+        ("swing_clearance = 0.005", "swing_clearance = nan", "field `bounds.swing_clearance`"),
+        ("swing_clearance = 0.005", "swing_clearance = -0.01", "field `bounds.swing_clearance`"),
+        ("step = 0.40", "step = nan", ".step`"),
+        ("step = 0.40", "step = -inf", ".step`"),
+    ] {
+        let e = error_of(from, to);
+        assert!(e.contains("footrolling.toml: ") && e.contains(field) && e.contains("finite"), "{to}: {e}");
+    }
+}
