@@ -1,0 +1,232 @@
+//! Mutation fuzzing of the runtime's TOML readers: simulated patients
+//! (`SimulatedPatient::from_toml_str`, seeds `problems/patients/*.toml` and one of each kind),
+//! plant perturbations (`PlantPerturbations::from_toml_str` on a file covering every table, and
+//! the `--perturb key=value` overrides through `PlantPerturbations::load`) and the passive
+//! controller's gains (`PassiveSettings::load` on a file holding every field, and `--gain`
+//! overrides). Mutations: numbers replaced by NaN, ±inf, huge, negative, zero or values of the
+//! wrong type, keys replaced, lines deleted, duplicated or moved, unknown keys and tables,
+//! truncations, byte garbage. Properties: no panic, no case slower than the limit, every error
+//! names the file or the override, and what is accepted can be used (a patient's phase, step end
+//! and torque window are evaluated: finite when every number of the input is moderate).
+//! docs/fuzzing.md.
+
+#[path = "../../model/tests/common/fuzz.rs"]
+mod fuzz;
+
+use std::path::Path;
+
+use exo_run::passive_controller::PassiveSettings;
+use exo_run::plant::PlantPerturbations;
+use exo_run::simulated_patient::SimulatedPatient;
+use fuzz::{Campaign, Outcome};
+
+const EXTRA: [&str; 8] = [
+    "unknown = 1",
+    "[unknown]",
+    "[velocity]",
+    "[torque]",
+    "[[push]]",
+    "steps = [0, 18446744073709551615]",
+    "seed = -1",
+    "delay_ticks = 18446744073709551615",
+];
+
+/// Every number of `text` has a magnitude in [1e-100, 1e100] or is 0 (no overflow to expect).
+fn moderate(text: &[u8]) -> bool {
+    let lower = String::from_utf8_lossy(text).to_lowercase();
+    if lower.contains("inf") || lower.contains("nan") {
+        return false;
+    }
+    fuzz::number_spans(text).iter().all(|&(s, e)| {
+        std::str::from_utf8(&text[s..e]).ok().and_then(|n| n.replace('_', "").parse::<f64>().ok()).is_none_or(|x| {
+            let a = x.abs();
+            a == 0.0 || (1e-100..=1e100).contains(&a)
+        })
+    })
+}
+
+fn run_campaign(name: &str, seeds: &[Vec<u8>], default_cases: usize, check: &dyn Fn(&[u8]) -> Result<Outcome, String>) {
+    let mut c = Campaign::new(name, "toml");
+    if c.replay(check) {
+        return;
+    }
+    for s in seeds {
+        assert_eq!(check(s), Ok(Outcome::Accepted), "{name}: seed\n{}", String::from_utf8_lossy(s));
+    }
+    let mut rng = c.rng();
+    for case in 0..fuzz::cases(default_cases) {
+        let mut t = rng.pick(seeds).clone();
+        for _ in 0..1 + rng.below(3) {
+            fuzz::mutate_text(&mut rng, &mut t, &EXTRA);
+        }
+        c.case(case, &t, check);
+    }
+    c.report();
+    assert!(c.ok > 0 && c.err > 0, "{name}");
+}
+
+fn root() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../problems")
+}
+
+#[test]
+fn fuzz_simulated_patient() {
+    let origin = "fuzz/patient.toml";
+    let mut seeds: Vec<Vec<u8>> = std::fs::read_dir(root().join("patients"))
+        .unwrap()
+        .map(|e| std::fs::read(e.unwrap().path()).unwrap())
+        .collect();
+    seeds.push(b"[velocity]\neta_bar = 0.5\nt_eta = 0.1\ndelta_tau = 0.3\nsmoothing = 0.05\nsteps = [0, 2]\n".to_vec());
+    seeds.push(b"[oscillation]\namplitude = 0.5\nperiod = 0.5\nsteps = [1]\n".to_vec());
+    seeds.push(
+        b"[torque]\nmagnitude = -10.0\nonset = 0.1\nduration = 0.4\nramp = 0.05\nv_min = 0.2\ndrive_damping = 20.0\nsteps = [0]\n"
+            .to_vec(),
+    );
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        let text = String::from_utf8_lossy(b);
+        match SimulatedPatient::from_toml_str(&text, origin) {
+            Ok(p) => {
+                let _ = (p.describe(), p.applies_to(0), p.applies_to(usize::MAX));
+                let finite_expected = moderate(b);
+                for t in [0.0, 0.05, 0.3, 1.0, 10.0] {
+                    if let Some(phase) = p.phase(t)
+                        && finite_expected
+                        && !phase.iter().all(|x| x.is_finite())
+                    {
+                        return Err(format!("accepted, phase at {t} s is {phase:?}"));
+                    }
+                }
+                if let Some(Ok(end)) = p.step_end(1.0)
+                    && finite_expected
+                    && !end.is_finite()
+                {
+                    return Err(format!("accepted, step end {end}"));
+                }
+                if let SimulatedPatient::Torque(tp) = &p {
+                    for t in [0.0, 0.1, 0.2, 0.5, 1e9] {
+                        let w = tp.window(t);
+                        if !(0.0..=1.0).contains(&w) {
+                            return Err(format!("accepted, torque window {w} at {t} s"));
+                        }
+                    }
+                }
+                Ok(Outcome::Accepted)
+            }
+            Err(e) => fuzz::refused(&e, origin),
+        }
+    };
+    run_campaign("simulated-patient", &seeds, 3000, &check);
+}
+
+/// A perturbation file with every current table.
+const ALL_PERTURBATIONS: &str = r#"[patient]
+mass_scale = 1.1
+inertia_scale = 0.9
+
+[noise]
+seed = 7
+encoder = 1e-4
+gyro = 0.01
+accelerometer = 0.05
+orientation = 0.002
+force = 2.0
+
+[actuation]
+delay_ticks = 2
+
+[sensing]
+delay_ticks = 1
+
+[[push]]
+force = [60.0, 0.0, 0.0]
+body = "back"
+start = 1.0
+duration = 0.2
+
+[[push]]
+force = [0.0, -40.0, 0.0]
+body = "left_thigh"
+start = 2.5
+duration = 0.1
+"#;
+
+#[test]
+fn fuzz_perturbations() {
+    let origin = "fuzz/perturb.toml";
+    let mut seeds = vec![ALL_PERTURBATIONS.as_bytes().to_vec(), Vec::new()];
+    for f in ["latency_noise.toml", "lateral_push.toml"] {
+        seeds.push(std::fs::read(root().join("perturbations").join(f)).unwrap());
+    }
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        match PlantPerturbations::from_toml_str(&String::from_utf8_lossy(b), origin) {
+            Ok(p) => {
+                let _ = p.scales_patient();
+                for push in &p.push {
+                    let _ = (push.active(0.0), push.active(push.start));
+                }
+                Ok(Outcome::Accepted)
+            }
+            Err(e) => fuzz::refused(&e.to_string(), origin),
+        }
+    };
+    run_campaign("perturbations", &seeds, 3000, &check);
+}
+
+/// `--perturb` and `--gain` overrides: one `key=value` per line of the input.
+fn overrides(b: &[u8]) -> Vec<String> {
+    String::from_utf8_lossy(b).lines().map(str::to_string).collect()
+}
+
+/// The error names the override it is about, or the default origin (validation).
+fn names_an_override(err: &str, overrides: &[String], default_origin: &str) -> Result<Outcome, String> {
+    if err.contains(default_origin) || overrides.iter().any(|o| err.contains(&format!("override `{o}`"))) {
+        Ok(Outcome::Refused)
+    } else {
+        Err(format!("the error names neither an override nor `{default_origin}`: {err}"))
+    }
+}
+
+#[test]
+fn fuzz_perturbation_overrides() {
+    let seeds = vec![
+        b"noise.gyro=0.02\nnoise.seed=3\npatient.mass_scale=1.2".to_vec(),
+        b"push=[{force=[0,40,0],body=\"back\",start=2,duration=0.1}]\nactuation.delay_ticks=3".to_vec(),
+        b"sensing.delay_ticks = 1\npatient = { mass_scale = 0.9, inertia_scale = 1.1 }".to_vec(),
+    ];
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        let o = overrides(b);
+        match PlantPerturbations::load(None, &o) {
+            Ok(_) => Ok(Outcome::Accepted),
+            Err(e) => names_an_override(&e.to_string(), &o, "perturbations"),
+        }
+    };
+    run_campaign("perturbation-overrides", &seeds, 3000, &check);
+}
+
+#[test]
+fn fuzz_passive_gains() {
+    let dir = fuzz::failure_dir().join(format!("gains-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("gains.toml");
+    let origin = path.display().to_string();
+    let all = PassiveSettings { pd_kp: Some(3000.0), pd_kd: Some(30.0), ..PassiveSettings::default() };
+    let seeds = vec![toml::to_string(&all).unwrap().into_bytes(), b"dcm_kp = [2.0, 2.5]\n".to_vec()];
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        std::fs::write(&path, b).map_err(|e| e.to_string())?;
+        match PassiveSettings::load(Some(&path), &[]) {
+            Ok(s) => s.validate().map(|_| Outcome::Accepted).map_err(|e| format!("accepted but invalid: {e}")),
+            Err(e) => fuzz::refused(&e, &origin),
+        }
+    };
+    run_campaign("passive-gains", &seeds, 3000, &check);
+    let check_overrides = |b: &[u8]| -> Result<Outcome, String> {
+        let o = overrides(b);
+        match PassiveSettings::load(None, &o) {
+            Ok(_) => Ok(Outcome::Accepted),
+            Err(e) => names_an_override(&e, &o, "controller gains"),
+        }
+    };
+    let seeds = vec![b"dcm_kp=[2.0, 2.0]\nfeet_kp=300\npd_kp=2500".to_vec(), b"feedforward=false\ndt=0.002".to_vec()];
+    run_campaign("passive-gain-overrides", &seeds, 3000, &check_overrides);
+    let _ = std::fs::remove_dir_all(&dir);
+}
