@@ -342,7 +342,7 @@ fn fuzz_artifact_read_names_the_path() {
     let (_, seed) = &seeds[2];
     let l = layout(seed);
     let mut rng = c.rng();
-    for case in 0..fuzz::cases(3000) / 10 {
+    for case in 0..fuzz::cases(300) {
         let input = mutate(&mut rng, seed, &l);
         c.case(case, &input, &check_file);
     }

@@ -31,20 +31,6 @@ const EXTRA: [&str; 8] = [
     "delay_ticks = 18446744073709551615",
 ];
 
-/// Every number of `text` has a magnitude in [1e-100, 1e100] or is 0 (no overflow to expect).
-fn moderate(text: &[u8]) -> bool {
-    let lower = String::from_utf8_lossy(text).to_lowercase();
-    if lower.contains("inf") || lower.contains("nan") {
-        return false;
-    }
-    fuzz::number_spans(text).iter().all(|&(s, e)| {
-        std::str::from_utf8(&text[s..e]).ok().and_then(|n| n.replace('_', "").parse::<f64>().ok()).is_none_or(|x| {
-            let a = x.abs();
-            a == 0.0 || (1e-100..=1e100).contains(&a)
-        })
-    })
-}
-
 fn run_campaign(name: &str, seeds: &[Vec<u8>], default_cases: usize, check: &dyn Fn(&[u8]) -> Result<Outcome, String>) {
     let mut c = Campaign::new(name, "toml");
     if c.replay(check) {
@@ -87,7 +73,7 @@ fn fuzz_simulated_patient() {
         match SimulatedPatient::from_toml_str(&text, origin) {
             Ok(p) => {
                 let _ = (p.describe(), p.applies_to(0), p.applies_to(usize::MAX));
-                let finite_expected = moderate(b);
+                let finite_expected = fuzz::moderate(b);
                 for t in [0.0, 0.05, 0.3, 1.0, 10.0] {
                     if let Some(phase) = p.phase(t)
                         && finite_expected

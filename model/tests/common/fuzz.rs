@@ -268,6 +268,20 @@ fn minimise(check: &Check, input: &[u8]) -> Vec<u8> {
     cur
 }
 
+/// Every number of `text` has a magnitude in [1e-100, 1e100] or is 0 (no overflow to expect).
+pub fn moderate(text: &[u8]) -> bool {
+    let lower = String::from_utf8_lossy(text).to_lowercase();
+    if lower.contains("inf") || lower.contains("nan") {
+        return false;
+    }
+    number_spans(text).iter().all(|&(s, e)| {
+        std::str::from_utf8(&text[s..e]).ok().and_then(|n| n.replace('_', "").parse::<f64>().ok()).is_none_or(|x| {
+            let a = x.abs();
+            a == 0.0 || (1e-100..=1e100).contains(&a)
+        })
+    })
+}
+
 // ----------------------------------------------------------------- mutators --
 
 /// Values a corrupted integer field likes to hold.
