@@ -1,6 +1,7 @@
 # exo: two commands on a fresh machine.
 #   make demo   install what is missing, build, run the demonstration
 #   make test   install what is missing, then the whole suite (fmt, clippy, tests)
+#   make fuzz   the seeded mutation fuzzers of every reader, 100000 cases each
 
 SHELL := /bin/bash
 CARGO ?= cargo
@@ -12,7 +13,7 @@ APT_PACKAGES := coinor-libipopt-dev libmujoco-dev libclang-dev pkg-config \
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 OUT ?= out
 
-.PHONY: setup build demo footrolling test bench clean
+.PHONY: setup build demo footrolling test fuzz bench clean
 
 ## setup: install the Debian packages that are missing (only those).
 setup:
@@ -70,6 +71,17 @@ test: setup
 	@for f in generated/*.bin; do \
 	  if [ -e "$$f" ]; then ./target/release/exo-opt check "$$f" || exit 1; fi; \
 	done
+
+## fuzz: the seeded mutation fuzzers (the fuzz_* tests; `make test` runs them with
+## their short default counts) at FUZZ_CASES cases per target, seed FUZZ_SEED
+## (docs/fuzzing.md: what they check, how to replay a failing input).
+FUZZ_CASES ?= 100000
+FUZZ_SEED ?= 1
+FUZZ_TESTS := -p exo-model --test fuzz_artifact --test fuzz_urdf --test fuzz_patient \
+              -p exo-opt --test fuzz_problem -p exo-run --test fuzz_toml
+fuzz: setup
+	EXO_FUZZ_CASES=$(FUZZ_CASES) EXO_FUZZ_SEED=$(FUZZ_SEED) \
+	  $(CARGO) test --release $(FUZZ_TESTS) -- --nocapture --test-threads 1 fuzz
 
 ## bench: the rigid-body algorithms (criterion), the flat-foot and foot-rolling solves, the OP
 ## query, the controller tick and the SoT solver.
