@@ -364,7 +364,6 @@ fn huge_counts_are_refused_before_allocating() {
         segments_per_domain: 1,
         model_urdf: String::new(),
         problem_toml: String::new(),
-        ..SyntheticSpec::default()
     };
     let seed = synthetic(&tiny).to_bytes().unwrap();
     assert!(seed.len() < 1024, "{} bytes", seed.len());

@@ -183,7 +183,7 @@ fn check(input: &[u8]) -> Result<Outcome, String> {
             return at("a non-finite or negative armature");
         }
         let l = &j.limits;
-        if !(l.lower <= l.upper) || l.effort.is_nan() || l.velocity.is_nan() {
+        if l.lower.is_nan() || l.upper.is_nan() || l.lower > l.upper || l.effort.is_nan() || l.velocity.is_nan() {
             return at("limits unordered or NaN");
         }
     }

@@ -51,7 +51,7 @@ fn check(input: &[u8], urdf: &str) -> Result<Outcome, String> {
             numbers.extend([s.cost.torque, s.cost.velocity, s.cost.acceleration]);
             // Range bounds may be infinite (no bound), never NaN nor empty.
             for r in [b.com_height, b.torso_roll, b.torso_pitch, b.torso_yaw] {
-                if !(r[0] <= r[1]) {
+                if r[0].is_nan() || r[1].is_nan() || r[0] > r[1] {
                     return Err(format!("accepted with the range {r:?}"));
                 }
             }
