@@ -134,6 +134,31 @@ force = [0.0, -40.0, 0.0]
 body = "left_thigh"
 start = 2.5
 duration = 0.1
+
+[[fault]]
+kind = "imu_nan"
+start = 3.0
+duration = 0.5
+
+[[fault]]
+kind = "force_sensor_dead"
+foot = "left"
+start = 4.0
+duration = 1.0
+
+[[fault]]
+kind = "encoder_jump"
+joint = "left_knee"
+magnitude = 0.1
+start = 5.0
+duration = 1.0
+
+[[fault]]
+kind = "weak_actuator"
+joint = "right_knee"
+fraction = 0.3
+start = 6.0
+duration = 1.0
 "#;
 
 #[test]
@@ -149,6 +174,12 @@ fn fuzz_perturbations() {
                 let _ = p.scales_patient();
                 for push in &p.push {
                     let _ = (push.active(0.0), push.active(push.start));
+                }
+                // An accepted fault has a finite window and the fields its kind needs.
+                for f in &p.fault {
+                    if !(f.start.is_finite() && f.duration.is_finite() && f.duration > 0.0) || !f.active(f.start) {
+                        return Err(format!("accepted a fault with a bad window: {f:?}"));
+                    }
                 }
                 Ok(Outcome::Accepted)
             }

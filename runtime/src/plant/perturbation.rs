@@ -129,6 +129,11 @@ impl Push {
     }
 }
 
+/// Largest start time and duration of a push or a fault (s): a million seconds, beyond any walk
+/// (`play::MAX_DURATION_S` is a day), and small enough that `start + duration` is exact to the
+/// tick (found by fuzzing: a fault starting at 1e308 s had an empty window).
+pub const MAX_TIME_S: f64 = 1e6;
+
 /// The kinds of sensor and actuator fault (docs/faults.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -194,11 +199,11 @@ impl Fault {
 
     fn validate(&self, i: usize) -> Result<(), String> {
         let k = self.kind.name();
-        if !(self.start.is_finite() && self.start >= 0.0) {
-            return Err(format!("fault[{i}] ({k}).start = {} must be ≥ 0", self.start));
+        if !(self.start.is_finite() && (0.0..=MAX_TIME_S).contains(&self.start)) {
+            return Err(format!("fault[{i}] ({k}).start = {} must be in [0, {MAX_TIME_S}] s", self.start));
         }
-        if !(self.duration.is_finite() && self.duration > 0.0) {
-            return Err(format!("fault[{i}] ({k}).duration = {} must be positive", self.duration));
+        if !(self.duration.is_finite() && (1e-6..=MAX_TIME_S).contains(&self.duration)) {
+            return Err(format!("fault[{i}] ({k}).duration = {} must be in [1e-6, {MAX_TIME_S}] s", self.duration));
         }
         let needs_foot = matches!(self.kind, FaultKind::ForceSensorStuck | FaultKind::ForceSensorDead);
         let needs_joint = matches!(self.kind, FaultKind::EncoderJump | FaultKind::WeakActuator);
@@ -282,11 +287,11 @@ impl PlantPerturbations {
             if push.force.iter().any(|f| !f.is_finite()) {
                 return Err(format!("push[{i}].force must be finite"));
             }
-            if !(push.start.is_finite() && push.start >= 0.0) {
-                return Err(format!("push[{i}].start = {} must be ≥ 0", push.start));
+            if !(push.start.is_finite() && (0.0..=MAX_TIME_S).contains(&push.start)) {
+                return Err(format!("push[{i}].start = {} must be in [0, {MAX_TIME_S}] s", push.start));
             }
-            if !(push.duration.is_finite() && push.duration >= 0.0) {
-                return Err(format!("push[{i}].duration = {} must be ≥ 0", push.duration));
+            if !(push.duration.is_finite() && (0.0..=MAX_TIME_S).contains(&push.duration)) {
+                return Err(format!("push[{i}].duration = {} must be in [0, {MAX_TIME_S}] s", push.duration));
             }
         }
         for (i, f) in self.fault.iter().enumerate() {
