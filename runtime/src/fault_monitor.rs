@@ -48,6 +48,9 @@ pub struct FaultMonitorSettings {
     pub inconsistent_ticks: usize,
     /// Consecutive good ticks before a faulty signal is trusted again.
     pub recovery_ticks: usize,
+    /// Consecutive stale ticks after which the walk stops safely (the controller has been
+    /// blind that long).
+    pub max_stale_ticks: usize,
 }
 
 impl Default for FaultMonitorSettings {
@@ -63,6 +66,7 @@ impl Default for FaultMonitorSettings {
             support_weight_fraction: 0.2,
             inconsistent_ticks: 20,
             recovery_ticks: 50,
+            max_stale_ticks: 20,
         }
     }
 }
@@ -126,6 +130,10 @@ pub struct FaultFlags {
     pub encoders: u64,
     /// Bit k: foot k's force sensors are replaced.
     pub feet: u64,
+    /// Why the walk should stop safely, when a fault outlasts what the reactions make up for:
+    /// readings stale for [`FaultMonitorSettings::max_stale_ticks`] ticks, an encoder that reads
+    /// no number, or the IMU and the support foot's force sensors faulty together.
+    pub stop: Option<&'static str>,
 }
 
 impl FaultFlags {
@@ -167,6 +175,8 @@ pub struct FaultMonitor {
     started: bool,
     /// Time of the last refreshed readings.
     last_valid_time: f64,
+    /// Consecutive stale ticks.
+    stale_run: usize,
     /// The IMU substitute: the model, its kinematics workspace, the IMU and sole frames, the
     /// support sole's world orientation (from the last valid IMU reading, or carried over).
     kinematics: Option<ImuSubstitute>,
@@ -227,6 +237,7 @@ impl FaultMonitor {
             dropped_events: 0,
             started: false,
             last_valid_time: 0.0,
+            stale_run: 0,
             kinematics: None,
         }
     }
@@ -540,6 +551,19 @@ impl FaultMonitor {
         if !stale {
             self.last_valid_time = raw.time;
         }
+        self.stale_run = if stale { self.stale_run + 1 } else { 0 };
+        let encoder_lost = self.clean.encoder_velocity.iter().zip(&self.encoders).any(|(_, tr)| tr.faulty)
+            && (0..n).any(|k| sizes_ok && !raw.encoder_position[k].is_finite());
+        let support_feet_faulty = support < self.feet.len() && flags.feet & (1u64 << support.min(63)) != 0;
+        flags.stop = if self.stale_run >= s.max_stale_ticks {
+            Some("the readings stayed stale for max_stale_ticks ticks")
+        } else if encoder_lost || !sizes_ok {
+            Some("an encoder reads no number")
+        } else if flags.imu && support_feet_faulty {
+            Some("the IMU and the support foot's force sensors are faulty together")
+        } else {
+            None
+        };
         self.started = true;
         self.flags = flags;
         flags

@@ -251,12 +251,25 @@ pub struct PlaySummary {
     pub faults: Vec<FaultSummary>,
     /// Fault episodes beyond `FaultMonitor::MAX_EVENTS`, counted, not listed.
     pub faults_not_listed: usize,
+    /// The safe stop, when a fault outlasted what the reactions make up for (docs/faults.md).
+    pub safe_stop: Option<SafeStop>,
     /// Per single-support step of the rehabilitation controller (empty for `passive`).
     pub per_step: Vec<StepRecord>,
     /// Duration of every tick [µs] (fault monitor + estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
     #[serde(skip)]
     pub tick_times_us: Vec<f64>,
+}
+
+/// A safe stop (docs/faults.md): the walk goes on to the next double support, where the
+/// reference is frozen into a static one (zero velocities and accelerations, the CoP and the DCM
+/// under the CoM) that SoT₁ holds to the end of the run.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SafeStop {
+    pub reason: &'static str,
+    pub triggered_at_s: f64,
+    /// When the static reference started to be held (`None`: no double support reached).
+    pub holding_from_s: Option<f64>,
 }
 
 /// One sensor fault episode of a run, as detected by the fault monitor.
@@ -459,6 +472,7 @@ pub fn play(
         torque_non_finite_ticks: 0,
         faults: Vec::new(),
         faults_not_listed: 0,
+        safe_stop: None,
         per_step: Vec::new(),
         tick_times_us: Vec::new(),
     };
@@ -480,6 +494,10 @@ pub fn play(
             .collect::<Result<Vec<_>, _>>()?,
     );
     let mut reference_load = vec![0.0; feet.len()];
+    let mut hold = pb.reference();
+    let mut safe_stop: Option<SafeStop> = None;
+    let mut stop_segment = 0;
+    let no_patient = vec![0.0; actuated.len()];
     let polygons: Vec<Vec<[f64; 2]>> = (0..pb.segments().len()).map(|k| pb.support_polygon(k)).collect();
     let mut q_joints = vec![0.0; actuated.len()];
     let mut series = BalanceSeries::default();
@@ -511,7 +529,9 @@ pub fn play(
         }
         // The passive controller plays the walk at the real time; the split-leg controller keeps
         // its own clock (the nominal time its schedule reached), and `r` is its last reference.
-        if matches!(ctl, Controller::Passive(_)) {
+        if safe_stop.as_ref().is_some_and(|x| x.holding_from_s.is_some()) {
+            r.copy_from(&hold);
+        } else if matches!(ctl, Controller::Passive(_)) {
             pb.sample_into(t, &mut r);
         }
         // The support foot of §2.1.1 (the estimator's still contact) is the reference's first
@@ -552,16 +572,55 @@ pub fn play(
         // and admittance feedback (2.18)–(2.19) then act on the DCM error alone.
         let cop = if flags.cop_unreliable() { r.cop } else { est.cop.map_or(r.cop, |c| [c[0], c[1]]) };
         let measured_state = Measured { q: &est.q, v: &est.v, cop };
-        let ticked = match &mut ctl {
-            Controller::Passive(c) => c.tick(&r, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
-            Controller::Split(c) => c.tick(&pb, t, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
+        // The safe stop: triggered once, held from the next double support on.
+        if safe_stop.is_none()
+            && let Some(reason) = flags.stop
+        {
+            safe_stop = Some(SafeStop { reason, triggered_at_s: t, holding_from_s: None });
+            stop_segment = r.segment;
+        }
+        // Held from the next double support, or from the next segment boundary (a touch-down:
+        // both feet are on the ground there, which is the only double support of a gait whose
+        // supports are single but for an instant, such as the flat-foot one).
+        let split_now = matches!(&ctl, Controller::Split(c) if c.in_single_support());
+        if let Some(st) = safe_stop.as_mut()
+            && st.holding_from_s.is_none()
+            && ((r.contacts.len() >= 2 && !split_now) || r.segment != stop_segment)
+        {
+            hold.copy_from(&r);
+            for k in 0..feet.len() {
+                if !hold.contacts.contains(&k) {
+                    hold.contacts.push(k);
+                    hold.contact_kinds.push(exo_model::artifact::ContactKind::Flat);
+                }
+            }
+            hold.v.fill(0.0);
+            hold.a.fill(0.0);
+            hold.com_vel = [0.0; 3];
+            hold.com_acc = [0.0; 3];
+            hold.dcm = [hold.com[0], hold.com[1]];
+            hold.cop = [hold.com[0], hold.com[1]];
+            st.holding_from_s = Some(t);
+        }
+        let holding = safe_stop.as_ref().is_some_and(|x| x.holding_from_s.is_some());
+        let ticked = match (&mut ctl, holding) {
+            (Controller::Passive(c), true) => c.tick(&hold, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
+            (Controller::Split(c), true) => {
+                c.passive_mut().tick(&hold, &measured_state).map(|_| ()).map_err(|e| e.to_string())
+            }
+            (Controller::Passive(c), false) => c.tick(&r, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
+            (Controller::Split(c), false) => c.tick(&pb, t, &measured_state).map(|_| ()).map_err(|e| e.to_string()),
         };
         if let Err(e) = ticked {
             s.stopped = Some(format!("t = {t:.3} s: controller: {e}"));
             break;
         }
+        if holding {
+            r.copy_from(&hold);
+        }
         let (out, schedule) = match &ctl {
             Controller::Passive(c) => (c.output(), None),
+            Controller::Split(c) if holding => (c.passive().output(), None),
             Controller::Split(c) => {
                 r.copy_from(c.reference());
                 (c.passive().output(), Some(*c.state()))
@@ -695,8 +754,9 @@ pub fn play(
         {
             rec.cop_excursion_m = rec.cop_excursion_m.max(excursion);
         }
+        // The simulated patient stops with the safe stop (its efforts follow the schedule).
         if let Controller::Split(c) = &ctl
-            && let Err(e) = plant.set_patient_torques(c.patient_torques())
+            && let Err(e) = plant.set_patient_torques(if holding { &no_patient } else { c.patient_torques() })
         {
             s.stopped = Some(format!("t = {t:.3} s: plant: {e}"));
             break;
@@ -723,12 +783,16 @@ pub fn play(
     }
     // Steps: single-support segments ended before the run did (for the split-leg controller,
     // the steps its schedule completed).
+    s.safe_stop = safe_stop;
     s.steps = if let Controller::Split(c) = &ctl {
         c.steps().iter().filter(|x| x.completed).count()
     } else {
         pb.segments()
             .iter()
-            .filter(|g| art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= s.duration_s + 1e-9)
+            .filter(|g| {
+                let end = s.safe_stop.as_ref().and_then(|x| x.holding_from_s).unwrap_or(s.duration_s);
+                art.domains[g.domain].contacts.len() == 1 && g.start + g.duration <= end + 1e-9
+            })
             .count()
     };
     if settings.progress == Some(true) {

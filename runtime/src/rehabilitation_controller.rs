@@ -403,6 +403,15 @@ impl RehabilitationController {
     pub fn passive(&self) -> &PassiveController {
         &self.passive
     }
+    /// The passive controller it owns, for a safe stop that holds a static reference with SoT₁
+    /// in double support (`play`, docs/faults.md).
+    pub fn passive_mut(&mut self) -> &mut PassiveController {
+        &mut self.passive
+    }
+    /// Whether the legs are split (a single support under Virtual Guides).
+    pub fn in_single_support(&self) -> bool {
+        self.split.is_some()
+    }
     /// The reference of the last tick (the rescaled one in single support).
     pub fn reference(&self) -> &Reference {
         &self.reference

@@ -177,7 +177,7 @@ fn fuzz_perturbations() {
                 }
                 // An accepted fault has a finite window and the fields its kind needs.
                 for f in &p.fault {
-                    if !(f.start.is_finite() && f.duration.is_finite() && f.duration > 0.0) || !f.active(f.start) {
+                    if !(f.start.is_finite() && f.duration.is_finite() && f.duration > 0.0 && f.active(f.start)) {
                         return Err(format!("accepted a fault with a bad window: {f:?}"));
                     }
                 }

@@ -598,6 +598,9 @@ impl Plant {
         for (f, &k) in active(perturbation::FaultKind::EncoderJump) {
             enc[k] += f.magnitude;
         }
+        for (_, &k) in active(perturbation::FaultKind::EncoderNan) {
+            enc[k] = f64::NAN;
+        }
         let vel: Vec<f64> = enc.iter().zip(&self.prev_encoder).map(|(a, b)| (a - b) / tick).collect();
         self.prev_encoder.clone_from(&enc);
         let (_, d) = self.raw();

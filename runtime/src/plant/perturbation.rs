@@ -35,11 +35,11 @@
 //!
 //! [[fault]]                  # sensor and actuator faults (docs/faults.md)
 //! kind = "force_sensor_dead" # imu_nan, imu_frozen, force_sensor_stuck, force_sensor_dead,
-//!                            # encoder_jump, dropped_tick, weak_actuator
+//!                            # encoder_jump, encoder_nan, dropped_tick, weak_actuator
 //! start = 2.0                # s, simulation time
 //! duration = 0.5             # s
 //! foot = "left"              # force_sensor_*: the foot (problem `[feet.<name>]`)
-//! # joint = "left_knee"      # encoder_jump, weak_actuator: the actuated joint
+//! # joint = "left_knee"      # encoder_jump, encoder_nan, weak_actuator: the actuated joint
 //! # magnitude = 0.1          # encoder_jump: rad added to the encoder reading
 //! # fraction = 0.3           # weak_actuator: fraction of the torque the drive delivers
 //! ```
@@ -148,6 +148,8 @@ pub enum FaultKind {
     ForceSensorDead,
     /// The encoder of `joint` reads `magnitude` rad more than the joint's position.
     EncoderJump,
+    /// The encoder of `joint` reads NaN.
+    EncoderNan,
     /// The controller gets no new readings: the last ones again (time included).
     DroppedTick,
     /// The drive of `joint` delivers only `fraction` of the commanded torque.
@@ -162,6 +164,7 @@ impl FaultKind {
             FaultKind::ForceSensorStuck => "force_sensor_stuck",
             FaultKind::ForceSensorDead => "force_sensor_dead",
             FaultKind::EncoderJump => "encoder_jump",
+            FaultKind::EncoderNan => "encoder_nan",
             FaultKind::DroppedTick => "dropped_tick",
             FaultKind::WeakActuator => "weak_actuator",
         }
@@ -206,7 +209,7 @@ impl Fault {
             return Err(format!("fault[{i}] ({k}).duration = {} must be in [1e-6, {MAX_TIME_S}] s", self.duration));
         }
         let needs_foot = matches!(self.kind, FaultKind::ForceSensorStuck | FaultKind::ForceSensorDead);
-        let needs_joint = matches!(self.kind, FaultKind::EncoderJump | FaultKind::WeakActuator);
+        let needs_joint = matches!(self.kind, FaultKind::EncoderJump | FaultKind::EncoderNan | FaultKind::WeakActuator);
         match (&self.foot, needs_foot) {
             (None, true) => return Err(format!("fault[{i}] ({k}) needs `foot`")),
             (Some(_), false) => return Err(format!("fault[{i}] ({k}) takes no `foot`")),
