@@ -32,8 +32,22 @@ pub fn load_urdf(path: &Path, base: BaseKind) -> Result<Model, ModelError> {
 /// Parses URDF text; `origin` names it in errors (a file path or `<string>`).
 pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, ModelError> {
     let path = origin.to_string();
-    let robot = urdf_rs::read_from_string(text)
-        .map_err(|e| ModelError::Malformed { path: path.clone(), message: e.to_string() })?;
+    let robot = urdf_rs::read_from_string(text).map_err(|e| {
+        let message = e.to_string();
+        // urdf-rs names the missing attribute of a <limit> but not its joint: find it.
+        let named = ["effort", "velocity"]
+            .into_iter()
+            .find(|a| message.contains(&format!("missing field `{a}`")))
+            .and_then(|a| limit_lacking(text, a).map(|j| (j, a)));
+        match named {
+            Some((joint, attr)) => ModelError::BadJoint {
+                path: path.clone(),
+                joint,
+                message: format!("<limit> has no `{attr}` attribute (required before URDF 1.2)"),
+            },
+            None => ModelError::Malformed { path: path.clone(), message },
+        }
+    })?;
     let limited = joints_with_limit(text, &path)?;
     let mut model = build(&robot, &path, base, &limited)?;
     for t in crate::transmission::parse_transmissions(text, &path)? {
@@ -115,6 +129,37 @@ fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelE
         }
     }
     Ok(out)
+}
+
+/// The first joint whose `<limit>` lacks the attribute `attr`, by a plain XML scan (`None` when
+/// the scan finds none or the XML does not read).
+fn limit_lacking(text: &str, attr: &str) -> Option<String> {
+    let mut reader = Reader::from_str(text);
+    let mut depth = 0usize;
+    let mut joint: Option<String> = None;
+    let lacks =
+        |e: &quick_xml::events::BytesStart| !e.attributes().flatten().any(|a| a.key.as_ref() == attr.as_bytes());
+    loop {
+        match reader.read_event().ok()? {
+            Event::Eof => return None,
+            Event::Start(e) => {
+                depth += 1;
+                if depth == 2 && e.name().as_ref() == b"joint" {
+                    joint = crate::transmission::attribute(&e, b"name", "").ok().flatten();
+                } else if depth == 3 && e.name().as_ref() == b"limit" && lacks(&e) {
+                    return joint;
+                }
+            }
+            Event::Empty(e) if depth == 2 && e.name().as_ref() == b"limit" && lacks(&e) => return joint,
+            Event::End(_) => {
+                if depth == 2 {
+                    joint = None;
+                }
+                depth = depth.saturating_sub(1);
+            }
+            _ => {}
+        }
+    }
 }
 
 /// Whether every number of an `<origin>` is finite.

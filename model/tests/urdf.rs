@@ -592,6 +592,13 @@ fn joint_limits_as_labs_write_them() {
         (l.lower, l.upper, l.effort, l.velocity),
         (f64::NEG_INFINITY, f64::INFINITY, f64::INFINITY, f64::INFINITY)
     );
+    // A <limit> without velocity (required before URDF 1.2; urdf-rs reads a missing effort as
+    // 0, i.e. unknown): refused naming the joint.
+    let t = two(
+        r#"<joint name="k" type="fixed"><parent link="b"/><child link="c"/></joint><joint name="knee" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="3"/></joint>"#,
+    );
+    let e = parse_urdf(&t, "old.urdf", BaseKind::Floating).unwrap_err().to_string();
+    assert!(e.contains("old.urdf") && e.contains("`knee`") && e.contains("velocity"), "{e}");
     // Revolute and prismatic without <limit>: refused, naming the joint.
     for kind in ["revolute", "prismatic"] {
         let t = two(&format!(
