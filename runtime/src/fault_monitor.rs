@@ -66,7 +66,7 @@ impl Default for FaultMonitorSettings {
             support_weight_fraction: 0.2,
             inconsistent_ticks: 20,
             recovery_ticks: 50,
-            max_stale_ticks: 20,
+            max_stale_ticks: 50,
         }
     }
 }
@@ -451,34 +451,38 @@ impl FaultMonitor {
                 }
             }
         }
-        // The IMU substitute (leg odometry of the orientation), from the cleaned encoders.
+        // The IMU substitute (leg odometry of the orientation), from the cleaned encoders; on a
+        // healthy tick only the orientation is kept (no kinematics on the hot path).
         if let Some(k) = self.kinematics.as_mut()
             && k.soles.len() == self.feet.len()
             && support < k.soles.len()
         {
-            for (i, j) in k.model.actuated().enumerate() {
-                if i < n {
-                    k.q[j.idx] = self.clean.encoder_position[i];
-                }
-            }
-            forward_kinematics(&k.model, &mut k.data, &k.q);
-            let base_imu = frame_placement(&k.model, &k.data, k.imu).rot;
-            let base_sole = frame_placement(&k.model, &k.data, k.soles[support]).rot;
-            let imu_world = quat_to_mat(self.clean.imu_orientation);
             if flags.imu {
-                // The support sole's heading held (re-anchored from the substitute when the
-                // support changes); its roll and pitch the reference's (flat, or pitching about
-                // a heel or toe edge as planned).
+                for (i, j) in k.model.actuated().enumerate() {
+                    if i < n {
+                        k.q[j.idx] = self.clean.encoder_position[i];
+                    }
+                }
+                forward_kinematics(&k.model, &mut k.data, &k.q);
+                let base_imu = frame_placement(&k.model, &k.data, k.imu).rot;
+                let base_sole = frame_placement(&k.model, &k.data, k.soles[support]).rot;
+                // The support sole's world orientation, from the last orientation known (the last
+                // valid reading, or the substitute when the support changes during the fault).
                 let held = match k.sole_world {
                     Some(r) if k.support == support => r,
-                    _ => k.previous.unwrap_or(imu_world).mul_mat(&base_imu.transpose()).mul_mat(&base_sole),
+                    _ => k
+                        .previous
+                        .unwrap_or_else(|| quat_to_mat(self.clean.imu_orientation))
+                        .mul_mat(&base_imu.transpose())
+                        .mul_mat(&base_sole),
                 };
                 k.sole_world = Some(held);
+                // Its heading held; its roll and pitch the reference's (flat, or pitching about a
+                // heel or toe edge as planned).
                 let planned = if reference_q.len() == k.q.len() && reference_q.iter().all(|x| x.is_finite()) {
                     forward_kinematics(&k.model, &mut k.data, reference_q);
-                    let r = frame_placement(&k.model, &k.data, k.soles[support]).rot;
-                    let [roll, pitch, yaw] = r.to_rpy();
-                    Mat3::from_rpy(roll, pitch, yaw + (held.to_rpy()[2] - yaw))
+                    let [roll, pitch, _] = frame_placement(&k.model, &k.data, k.soles[support]).rot.to_rpy();
+                    Mat3::from_rpy(roll, pitch, held.to_rpy()[2])
                 } else {
                     held
                 };
@@ -492,8 +496,8 @@ impl FaultMonitor {
                 }
                 k.previous = Some(imu_now);
             } else {
-                k.sole_world = Some(imu_world.mul_mat(&base_imu.transpose()).mul_mat(&base_sole));
-                k.previous = Some(imu_world);
+                k.sole_world = None;
+                k.previous = Some(quat_to_mat(self.clean.imu_orientation));
             }
             k.support = support;
         }
@@ -552,8 +556,8 @@ impl FaultMonitor {
             self.last_valid_time = raw.time;
         }
         self.stale_run = if stale { self.stale_run + 1 } else { 0 };
-        let encoder_lost = self.clean.encoder_velocity.iter().zip(&self.encoders).any(|(_, tr)| tr.faulty)
-            && (0..n).any(|k| sizes_ok && !raw.encoder_position[k].is_finite());
+        let encoder_lost =
+            sizes_ok && (0..n).any(|k| !(raw.encoder_position[k].is_finite() && raw.encoder_velocity[k].is_finite()));
         let support_feet_faulty = support < self.feet.len() && flags.feet & (1u64 << support.min(63)) != 0;
         flags.stop = if self.stale_run >= s.max_stale_ticks {
             Some("the readings stayed stale for max_stale_ticks ticks")

@@ -300,6 +300,7 @@ fn sensor_faults_are_survived_in_every_mode_on_both_gaits() {
                 let what = format!("{gait} {kind:?} {signal}");
                 assert!(!s.fell && s.stopped.is_none(), "{what}: {s:?}");
                 assert!(s.faults.iter().any(|f| f.signal == signal), "{what}: {:?}", s.faults);
+                assert!(s.safe_stop.is_none(), "{what}: survivable, no safe stop: {:?}", s.safe_stop);
                 assert_eq!(s.torque_non_finite_ticks, 0, "{what}");
                 assert!(s.max_com_error_m < 0.1, "{what}: {}", s.max_com_error_m);
             }
@@ -310,7 +311,7 @@ fn sensor_faults_are_survived_in_every_mode_on_both_gaits() {
 #[test]
 fn a_fault_the_walk_cannot_make_up_for_stops_it_safely_in_every_mode() {
     // 100 ms of stale readings: walked through on flat-foot, a fall at 5.5 s on foot-rolling
-    // before the safe stop (docs/faults.md). Now: triggered on the 20th stale tick, held from
+    // before the safe stop (docs/faults.md). Now: triggered on the 50th stale tick, held from
     // the next touch-down or double support, standing to the end of the run.
     let fault = "kind = \"dropped_tick\"\nstart = 3.0\nduration = 0.1";
     for gait in ["flatfoot", "footrolling"] {
@@ -319,10 +320,10 @@ fn a_fault_the_walk_cannot_make_up_for_stops_it_safely_in_every_mode() {
             let what = format!("{gait} {kind:?}");
             assert!(!s.fell && s.stopped.is_none(), "{what}: {s:?}");
             let stop = s.safe_stop.as_ref().unwrap_or_else(|| panic!("{what}: no safe stop"));
-            assert!((stop.triggered_at_s - 3.019).abs() < 1e-9, "{what}: {stop:?}");
+            assert!((stop.triggered_at_s - 3.049).abs() < 1e-9, "{what}: {stop:?}");
             let held = stop.holding_from_s.unwrap_or_else(|| panic!("{what}: never held"));
             // The next boundary: the touch-down at 3.5 s (flat-foot), CD at 3.29 s (foot-rolling).
-            assert!(held > 3.019 && held < 3.6, "{what}: held from {held}");
+            assert!(held > 3.049 && held < 3.6, "{what}: held from {held}");
             assert!((s.duration_s - 10.0).abs() < 0.1, "{what}: stood to the end ({})", s.duration_s);
             assert!(s.max_com_error_m < 0.15, "{what}: {}", s.max_com_error_m);
             assert_eq!(s.torque_non_finite_ticks, 0);
