@@ -38,7 +38,11 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
         let named = ["effort", "velocity"]
             .into_iter()
             .find(|a| message.contains(&format!("missing field `{a}`")))
-            .and_then(|a| limit_lacking(text, a).map(|j| (j, a)));
+            .and_then(|a| {
+                let limits = joint_limits(text, &path).ok()?;
+                let lacking = limits.into_iter().find(|l| if a == "effort" { !l.effort } else { !l.velocity })?;
+                Some((lacking.joint, a))
+            });
         match named {
             Some((joint, attr)) => ModelError::BadJoint {
                 path: path.clone(),
@@ -48,7 +52,7 @@ pub fn parse_urdf(text: &str, origin: &str, base: BaseKind) -> Result<Model, Mod
             None => ModelError::Malformed { path: path.clone(), message },
         }
     })?;
-    let limited = joints_with_limit(text, &path)?;
+    let limited: HashSet<String> = joint_limits(text, &path)?.into_iter().map(|l| l.joint).collect();
     let mut model = build(&robot, &path, base, &limited)?;
     for t in crate::transmission::parse_transmissions(text, &path)? {
         let Some(j) = model.joints.iter_mut().find(|j| !j.is_base && j.name == t.joint) else {
@@ -94,16 +98,28 @@ fn type_name(t: &urdf_rs::JointType) -> &'static str {
     }
 }
 
-/// Names of the `<robot>`'s `<joint>` elements that have a `<limit>` child. urdf-rs fills a
+/// A `<limit>` child of a `<joint>` directly under `<robot>` (`<transmission>` and `<gazebo>`
+/// have their own), and which of its attributes urdf-rs may need.
+struct LimitElement {
+    joint: String,
+    effort: bool,
+    velocity: bool,
+}
+
+/// Every joint `<limit>` of the file, in document order, by a plain XML scan. urdf-rs fills a
 /// missing `<limit>` with zeros, which would lock a revolute or prismatic joint at 0 without a
-/// word; the URDF specification requires it on those joints (urdfdom refuses them too).
-/// Only `<joint>`s directly under `<robot>` count (`<transmission>` and `<gazebo>` have their own).
-fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelError> {
+/// word (the URDF specification requires it on those joints, urdfdom refuses them too), and it
+/// names neither the joint of a `<limit>` that lacks a required attribute: this scan does.
+fn joint_limits(text: &str, origin: &str) -> Result<Vec<LimitElement>, ModelError> {
     let malformed = |message: String| ModelError::Malformed { path: origin.to_string(), message };
     let mut reader = Reader::from_str(text);
     let mut depth = 0usize;
     let mut joint: Option<String> = None;
-    let mut out = HashSet::new();
+    let mut out = Vec::new();
+    let limit = |joint: &Option<String>, e: &quick_xml::events::BytesStart| {
+        let has = |key: &[u8]| e.attributes().flatten().any(|a| a.key.as_ref() == key);
+        joint.clone().map(|joint| LimitElement { joint, effort: has(b"effort"), velocity: has(b"velocity") })
+    };
     loop {
         let event = reader
             .read_event()
@@ -115,10 +131,10 @@ fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelE
                 if depth == 2 && e.name().as_ref() == b"joint" {
                     joint = crate::transmission::attribute(&e, b"name", origin)?;
                 } else if depth == 3 && e.name().as_ref() == b"limit" {
-                    out.extend(joint.clone());
+                    out.extend(limit(&joint, &e));
                 }
             }
-            Event::Empty(e) if depth == 2 && e.name().as_ref() == b"limit" => out.extend(joint.clone()),
+            Event::Empty(e) if depth == 2 && e.name().as_ref() == b"limit" => out.extend(limit(&joint, &e)),
             Event::End(_) => {
                 if depth == 2 {
                     joint = None;
@@ -129,37 +145,6 @@ fn joints_with_limit(text: &str, origin: &str) -> Result<HashSet<String>, ModelE
         }
     }
     Ok(out)
-}
-
-/// The first joint whose `<limit>` lacks the attribute `attr`, by a plain XML scan (`None` when
-/// the scan finds none or the XML does not read).
-fn limit_lacking(text: &str, attr: &str) -> Option<String> {
-    let mut reader = Reader::from_str(text);
-    let mut depth = 0usize;
-    let mut joint: Option<String> = None;
-    let lacks =
-        |e: &quick_xml::events::BytesStart| !e.attributes().flatten().any(|a| a.key.as_ref() == attr.as_bytes());
-    loop {
-        match reader.read_event().ok()? {
-            Event::Eof => return None,
-            Event::Start(e) => {
-                depth += 1;
-                if depth == 2 && e.name().as_ref() == b"joint" {
-                    joint = crate::transmission::attribute(&e, b"name", "").ok().flatten();
-                } else if depth == 3 && e.name().as_ref() == b"limit" && lacks(&e) {
-                    return joint;
-                }
-            }
-            Event::Empty(e) if depth == 2 && e.name().as_ref() == b"limit" && lacks(&e) => return joint,
-            Event::End(_) => {
-                if depth == 2 {
-                    joint = None;
-                }
-                depth = depth.saturating_sub(1);
-            }
-            _ => {}
-        }
-    }
 }
 
 /// Whether every number of an `<origin>` is finite.
