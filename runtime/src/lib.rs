@@ -20,3 +20,4 @@ pub mod sweep;
 pub mod time_rescaling;
 pub mod toml_layers;
 pub mod virtual_guides;
+pub mod whole_body_guides;

@@ -73,6 +73,19 @@ struct WalkArgs {
     /// torques in the plant; nominal when absent. Needs `--controller tr`.
     #[arg(long)]
     patient: Option<std::path::PathBuf>,
+    /// The double supports of `--controller tr|op`: `sot` keeps SoT₁ at the nominal pace (thesis
+    /// §3.2); `vg` puts every joint on the patient's schedule (whole-body Virtual Guides, the
+    /// patient file's `[double_support]` pace), saturated so that the next step stays feasible
+    /// (thesis Appendix B); `vg-unsaturated` the same without the saturation (for comparison).
+    #[arg(long, value_enum, default_value_t = DoubleSupportArg::Sot)]
+    double_support: DoubleSupportArg,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DoubleSupportArg {
+    Sot,
+    Vg,
+    VgUnsaturated,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -367,7 +380,24 @@ fn play_setup(
         Some(p) => exo_run::simulated_patient::SimulatedPatient::load(p).map_err(anyhow::Error::msg)?,
         None => exo_run::simulated_patient::SimulatedPatient::Nominal,
     };
+    let double_support = match walk.double_support {
+        DoubleSupportArg::Sot => exo_run::rehabilitation_controller::DoubleSupport::StackOfTasks,
+        _ if kind == exo_run::play::ControllerKind::Passive => anyhow::bail!(
+            "--double-support {} needs a rehabilitation controller (--controller tr|op)",
+            if walk.double_support == DoubleSupportArg::Vg { "vg" } else { "vg-unsaturated" }
+        ),
+        arg => exo_run::rehabilitation_controller::DoubleSupport::VirtualGuides {
+            saturation: arg == DoubleSupportArg::Vg,
+            patient: match &walk.patient {
+                Some(p) => {
+                    exo_run::simulated_patient::SimulatedPatient::load_double_support(p).map_err(anyhow::Error::msg)?
+                }
+                None => None,
+            },
+        },
+    };
     let settings = exo_run::play::PlaySettings {
+        double_support,
         duration: walk.duration,
         perturbations,
         controller,

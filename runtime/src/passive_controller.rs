@@ -811,6 +811,88 @@ impl PassiveController {
         Ok(&self.out)
     }
 
+    /// One tick in joint space, the stack not solved: every actuated joint follows the targets
+    /// `q`, `v` (actuated order) with the torques `tau` — the whole-body Virtual Guides of thesis
+    /// Appendix B, (B.3)–(B.4). The torques are clamped to the URDF effort limits (non-finite
+    /// ones replaced by zero) and counted as on every tick; the targets become the integrator's,
+    /// so that the next stack tick continues from them; the DCM filter sees the measured state
+    /// (`com`, `dcm` of the output, for logs). `r` is the reference of the instant (the logs'
+    /// CoP and CoM references). Allocates nothing.
+    pub fn tick_joint_space(
+        &mut self,
+        r: &Reference,
+        m: &Measured<'_>,
+        q: &[f64],
+        v: &[f64],
+        tau: &[f64],
+    ) -> Result<&PassiveOutput, PassiveError> {
+        let nu = self.actuated.len();
+        if q.len() != nu || v.len() != nu || tau.len() != nu {
+            return Err(PassiveError::NonFinite("joint-space command (inconsistent sizes)"));
+        }
+        if !q.iter().chain(v).all(|x| x.is_finite()) {
+            return Err(PassiveError::NonFinite("joint-space command"));
+        }
+        if m.q.iter().any(|x| !x.is_finite()) {
+            return Err(PassiveError::NonFinite("q"));
+        }
+        if m.v.iter().any(|x| !x.is_finite()) {
+            return Err(PassiveError::NonFinite("v"));
+        }
+        let s = &self.settings;
+        forward_kinematics_velocity(&self.model, &mut self.data, m.q, m.v);
+        let c = center_of_mass(&self.model, &mut self.data).0;
+        let cv = center_of_mass_velocity(&self.model, &mut self.data).0;
+        let g = exo_model::model::STANDARD_GRAVITY;
+        let omega = (g / r.com[2].max(0.1)).sqrt();
+        let xi = [c[0] + cv[0] / omega, c[1] + cv[1] / omega];
+        let alpha_xi = {
+            let rc = 1.0 / (2.0 * std::f64::consts::PI * s.dcm_velocity_cutoff.max(1e-3));
+            s.dt / (rc + s.dt)
+        };
+        for ((x, prev), xd) in xi.iter().zip(&self.xi_prev).zip(self.xi_dot.iter_mut()) {
+            let raw = if self.started { (x - prev) / s.dt } else { 0.0 };
+            *xd += alpha_xi * (raw - *xd);
+        }
+        self.xi_prev = xi;
+        let alpha = velocity_filter_gain(s.pd_velocity_cutoff, s.dt);
+        let (mut clamped, mut non_finite) = (0, 0);
+        for (k, &j) in self.actuated.iter().enumerate() {
+            self.v_filtered[k] += alpha * (m.v[j] - self.v_filtered[k]);
+            self.out.qdd[j] = if self.started { (v[k] - self.out.v_target[k]) / s.dt } else { 0.0 };
+            self.out.q_target[k] = q[k];
+            self.out.v_target[k] = v[k];
+            self.dev_q[k] = q[k] - r.q[j];
+            self.dev_v[k] = v[k] - r.v[j];
+            self.com_dev_q[k] = 0.0;
+            self.com_dev_v[k] = 0.0;
+            let lim = self.model.joints[self.joint_of[j]].limits.effort;
+            self.out.tau[k] = if !tau[k].is_finite() {
+                non_finite += 1;
+                0.0
+            } else if tau[k].abs() > lim {
+                clamped += 1;
+                tau[k].clamp(-lim, lim)
+            } else {
+                tau[k]
+            };
+        }
+        self.started = true;
+        self.out.status = None;
+        self.out.fallback = SotFallback::None;
+        self.out.relaxed_bounds = 0;
+        self.out.task_errors = [0.0; 4];
+        self.out.torque_clamped = clamped;
+        self.out.torque_non_finite = non_finite;
+        self.out.torque_clamped_ticks += usize::from(clamped > 0);
+        self.out.torque_non_finite_ticks += usize::from(non_finite > 0);
+        self.out.cop_desired = r.cop;
+        self.out.com_acc_desired = [r.com_acc[0], r.com_acc[1]];
+        self.out.com = c;
+        self.out.dcm = xi;
+        Ok(&self.out)
+    }
+
     /// Feet and back of the nominal trajectory at this instant, by forward
     /// kinematics of the reference (q*, v*, a*).
     fn nominal_tasks(&mut self, r: &Reference) {

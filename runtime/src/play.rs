@@ -15,7 +15,8 @@ use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
 use crate::playback::Playback;
 use crate::rehabilitation_controller::{
-    RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord, Synchronisation,
+    DoubleSupport, DoubleSupportRecord, RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord,
+    Synchronisation,
 };
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FaultRecord, FootContactRecord, RunLog, RunLogConfig,
@@ -36,6 +37,9 @@ pub struct PlaySettings {
     pub kind: ControllerKind,
     /// The simulated patient of the rehabilitation controller (thesis §3.3.1).
     pub patient: SimulatedPatient,
+    /// What drives its double supports: SoT₁ (default) or the whole-body Virtual Guides of
+    /// thesis Appendix B, with the patient's double-support pace.
+    pub double_support: DoubleSupport,
     pub perturbations: PlantPerturbations,
     /// The robot-only model (exoskeleton masses), so that patient scaling
     /// applies to the patient's share of each body only (docs/plant.md);
@@ -66,6 +70,7 @@ impl Default for PlaySettings {
             controller: PassiveSettings::default(),
             kind: ControllerKind::Passive,
             patient: SimulatedPatient::Nominal,
+            double_support: DoubleSupport::StackOfTasks,
             perturbations: PlantPerturbations::default(),
             robot: None,
             log: None,
@@ -255,6 +260,10 @@ pub struct PlaySummary {
     pub safe_stop: Option<SafeStop>,
     /// Per single-support step of the rehabilitation controller (empty for `passive`).
     pub per_step: Vec<StepRecord>,
+    /// `sot` (SoT₁), `vg` or `vg_unsaturated` (thesis Appendix B), and per double support
+    /// under the whole-body Virtual Guides (empty with SoT₁).
+    pub double_support: &'static str,
+    pub per_double_support: Vec<DoubleSupportRecord>,
     /// Duration of every tick [µs] (fault monitor + estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
     #[serde(skip)]
@@ -403,6 +412,7 @@ pub fn play(
                     } else {
                         Synchronisation::TimeRescaling
                     },
+                    double_support: settings.double_support.clone(),
                     ..RehabilitationSettings::default()
                 },
             )
@@ -474,6 +484,12 @@ pub fn play(
         faults_not_listed: 0,
         safe_stop: None,
         per_step: Vec::new(),
+        double_support: match (&settings.kind, &settings.double_support) {
+            (ControllerKind::Passive, _) | (_, DoubleSupport::StackOfTasks) => "sot",
+            (_, DoubleSupport::VirtualGuides { saturation: true, .. }) => "vg",
+            (_, DoubleSupport::VirtualGuides { saturation: false, .. }) => "vg_unsaturated",
+        },
+        per_double_support: Vec::new(),
         tick_times_us: Vec::new(),
     };
     let mut monitor = FaultMonitor::new(
@@ -769,17 +785,23 @@ pub fn play(
         if plant.q()[2] < 0.5 * z0 || plant.non_foot_ground_contact() {
             s.fell = true;
             s.fell_at_s = Some(t + dt);
-            if let Controller::Split(c) = &mut ctl
-                && let Some(rec) = c.steps_mut().last_mut()
-                && !rec.completed
-            {
-                rec.fell = true;
+            if let Controller::Split(c) = &mut ctl {
+                if c.in_guided_double_support() {
+                    if let Some(rec) = c.double_supports_mut().last_mut() {
+                        rec.fell = true;
+                    }
+                } else if let Some(rec) = c.steps_mut().last_mut()
+                    && !rec.completed
+                {
+                    rec.fell = true;
+                }
             }
             break;
         }
     }
     if let Controller::Split(c) = &ctl {
         s.per_step = c.steps().to_vec();
+        s.per_double_support = c.double_supports().to_vec();
     }
     // Steps: single-support segments ended before the run did (for the split-leg controller,
     // the steps its schedule completed).

@@ -40,9 +40,11 @@ use crate::optimal_planning::artifact_step::nominal_step_of_segment;
 use crate::optimal_planning::{FreeFinalTimePlanner, NominalStep, PlanSource, PlannerSettings};
 use crate::passive_controller::{Measured, PassiveController, PassiveError, PassiveOutput, SwingCommand};
 use crate::playback::{Playback, Reference};
-use crate::simulated_patient::SimulatedPatient;
+use crate::simulated_patient::{SimulatedPatient, VelocityProfile};
 use crate::time_rescaling::TimeRescaling;
 use crate::virtual_guides::{LiftOffBlend, SwingPath, path_pd, schedule_velocity};
+use crate::whole_body_guides::NextStepFeasibility;
+use exo_model::artifact::ContactKind;
 
 /// How the two legs are synchronised (thesis §3.2.2, §4.1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -55,11 +57,27 @@ pub enum Synchronisation {
     OptimalPlanning,
 }
 
+/// What drives the double-support phases.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub enum DoubleSupport {
+    /// SoT₁ on the nominal reference at the nominal pace (thesis §3.2: "keeping [SoT₁] during the
+    /// double support phases is the safest approach, using all DoF to stabilize the CoM").
+    #[default]
+    StackOfTasks,
+    /// The opposite approach of thesis Appendix B: whole-body Virtual Guides (B.1)–(B.5) on the
+    /// patient's schedule (`patient`, the `[double_support]` pace of the patient file; the
+    /// nominal pace without it, (B.5) on the measured joints for a torque patient), saturated by
+    /// the next step's feasibility (§B.2, [`NextStepFeasibility`]) when `saturation`.
+    VirtualGuides { saturation: bool, patient: Option<VelocityProfile> },
+}
+
 /// Settings of the split-leg controller (the support leg's are the passive controller's).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RehabilitationSettings {
     /// The synchronisation strategy.
     pub synchronisation: Synchronisation,
+    /// The double-support phases (SoT₁ by default).
+    pub double_support: DoubleSupport,
     /// Time intervals of each step's path grid.
     pub path_intervals: usize,
     /// Upper bound of σ̇ from (3.14), as a multiple of the nominal ṡ.
@@ -72,6 +90,7 @@ impl Default for RehabilitationSettings {
     fn default() -> Self {
         RehabilitationSettings {
             synchronisation: Synchronisation::TimeRescaling,
+            double_support: DoubleSupport::StackOfTasks,
             path_intervals: 100,
             max_rate: 3.0,
             acceleration_window: 0.05,
@@ -150,6 +169,42 @@ pub struct StepRecord {
     pub op_planned: bool,
 }
 
+/// Per double-support phase under the whole-body Virtual Guides (thesis Appendix B).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct DoubleSupportRecord {
+    /// Index among the walk's double supports (0 = the first) and the playback segment.
+    pub phase: usize,
+    pub segment: usize,
+    /// Real time of its start and its duration [s]; its nominal duration [s].
+    pub start_s: f64,
+    pub duration_s: f64,
+    pub nominal_duration_s: f64,
+    /// Whether the whole-body path could be built (false: SoT₁ played the phase) and whether its
+    /// schedule was saturated (§B.2: false when the saturation is off or the nominal CoM does
+    /// not move along a segment the polygon's chord contains).
+    pub guided: bool,
+    pub saturated: bool,
+    /// The patient's rate η̇ᵘ and the rate followed η̇ (min, max), and η̇ at the end.
+    pub patient_rate_min: f64,
+    pub patient_rate_max: f64,
+    pub rate_min: f64,
+    pub rate_max: f64,
+    pub rate_end: f64,
+    /// Ticks where the saturation changed the patient's rate; where the bounds excluded the
+    /// nominal rate 1 (the LIP's bounds are not the full body's); where no rate reached the
+    /// final state.
+    pub saturated_ticks: usize,
+    pub nominal_outside_ticks: usize,
+    pub unreachable_ticks: usize,
+    /// The CoP chord of the LIP along the CoM segment, `[u₋, u₊]`, and the segment's length [m].
+    pub cop_chord_m: [f64; 2],
+    pub segment_length_m: f64,
+    /// Ticks of the phase with a joint torque clamped to its effort limit.
+    pub torque_clamped_ticks: usize,
+    pub completed: bool,
+    pub fell: bool,
+}
+
 /// Errors of the split-leg controller.
 #[derive(Debug, thiserror::Error)]
 pub enum RehabilitationError {
@@ -184,6 +239,42 @@ struct Split {
     /// The step's profile applies (velocity patient).
     profiled: bool,
     rates: (f64, f64, f64, usize),
+}
+
+/// A double-support phase under the whole-body Virtual Guides.
+#[derive(Clone, Copy)]
+struct GuidedPhase {
+    segment: usize,
+    /// Real time of the phase's start; the nominal time reached in it, its rate and duration.
+    t_start: f64,
+    eta: f64,
+    rate: f64,
+    duration: f64,
+    feasibility: Option<NextStepFeasibility>,
+    profiled: bool,
+}
+
+/// The whole-body Virtual Guides of the double supports (thesis Appendix B), allocated at
+/// start-up.
+struct WholeBodyGuides {
+    saturation: bool,
+    patient: Option<VelocityProfile>,
+    path: SwingPath,
+    blend: LiftOffBlend,
+    /// Velocity index of every actuated joint (actuated order).
+    joints: Vec<usize>,
+    q: Vec<f64>,
+    v: Vec<f64>,
+    p: Vec<f64>,
+    t: Vec<f64>,
+    c: Vec<f64>,
+    tau: Vec<f64>,
+    mq: Vec<f64>,
+    mv: Vec<f64>,
+    /// Corners of the feet's admissible CoP regions (world x-y), at most four per foot.
+    polygon: Vec<[f64; 2]>,
+    phase: Option<GuidedPhase>,
+    phases_started: usize,
 }
 
 /// The split-leg rehabilitation controller.
@@ -242,6 +333,8 @@ pub struct RehabilitationController {
     prev2_v_t: Vec<f64>,
     touched_down: bool,
     pending_touch_down: bool,
+    whole_body: Option<WholeBodyGuides>,
+    ds_records: Vec<DoubleSupportRecord>,
 }
 
 impl RehabilitationController {
@@ -345,7 +438,57 @@ impl RehabilitationController {
             }
             pos
         };
-        let tr = TimeRescaling::new(model, &art.contact_frames).map_err(setup)?;
+        let mut tr = TimeRescaling::new(model, &art.contact_frames).map_err(setup)?;
+        let half_lengths: Vec<f64> = soles.iter().map(|s| s[0]).collect();
+        tr.set_sole_half_lengths(&half_lengths);
+        let whole_body = match &settings.double_support {
+            DoubleSupport::StackOfTasks => None,
+            DoubleSupport::VirtualGuides { saturation, patient: ds_patient } => {
+                // A pace must fit every double support it applies to (as a step's, Fig. 4.7).
+                if let Some(p) = ds_patient {
+                    let mut phase = 0;
+                    for seg in pb.segments() {
+                        if art.domains[seg.domain].contacts.len() == 2 && seg.duration > 0.0 {
+                            if p.applies_to(phase)
+                                && let Err(e) = p.step_end(seg.duration)
+                            {
+                                return Err(setup(format!(
+                                    "patient: double support {phase} ({}): {e}",
+                                    art.domains[seg.domain].name
+                                )));
+                            }
+                            phase += 1;
+                        }
+                    }
+                }
+                let joints: Vec<usize> = model.actuated().map(|j| j.idx).collect();
+                let nu = joints.len();
+                Some(WholeBodyGuides {
+                    saturation: *saturation,
+                    patient: ds_patient.clone(),
+                    path: SwingPath::new(nu, settings.path_intervals),
+                    blend: LiftOffBlend {
+                        dq: vec![0.0; nu],
+                        dv: vec![0.0; nu],
+                        da: vec![0.0; nu],
+                        acceleration_window: settings.acceleration_window,
+                    },
+                    joints,
+                    q: vec![0.0; nu],
+                    v: vec![0.0; nu],
+                    p: vec![0.0; nu],
+                    t: vec![0.0; nu],
+                    c: vec![0.0; nu],
+                    tau: vec![0.0; nu],
+                    mq: vec![0.0; nu],
+                    mv: vec![0.0; nu],
+                    polygon: Vec::with_capacity(4 * art.contact_frames.len()),
+                    phase: None,
+                    phases_started: 0,
+                })
+            }
+        };
+        let ds_phases = pb.segments().iter().filter(|g| art.domains[g.domain].contacts.len() == 2).count();
         Ok(RehabilitationController {
             synchronisation: settings.synchronisation,
             settings: settings.clone(),
@@ -393,6 +536,8 @@ impl RehabilitationController {
             prev_v_t: vec![0.0; model.nv() - model.n_base()],
             touched_down: false,
             pending_touch_down: false,
+            whole_body,
+            ds_records: Vec::with_capacity(ds_phases + 1),
             passive,
         })
     }
@@ -425,6 +570,17 @@ impl RehabilitationController {
     }
     pub fn steps_mut(&mut self) -> &mut [StepRecord] {
         &mut self.records
+    }
+    /// The double supports begun so far under the whole-body Virtual Guides (empty with SoT₁).
+    pub fn double_supports(&self) -> &[DoubleSupportRecord] {
+        &self.ds_records
+    }
+    pub fn double_supports_mut(&mut self) -> &mut [DoubleSupportRecord] {
+        &mut self.ds_records
+    }
+    /// Whether a double support is played by the whole-body Virtual Guides at this tick.
+    pub fn in_guided_double_support(&self) -> bool {
+        self.whole_body.as_ref().is_some_and(|w| w.phase.is_some())
     }
     /// The swing foot and its joints' velocity indices, when the legs are split.
     pub fn swing_leg(&self) -> Option<(usize, &[usize])> {
@@ -748,6 +904,20 @@ impl RehabilitationController {
             }
             return Ok(());
         }
+        // Double support under the whole-body Virtual Guides (Appendix B), unless the walk is over.
+        if self.whole_body.is_some() {
+            let k = pb.segment_at(self.clock);
+            let seg = pb.segments()[k];
+            let double = pb.artifact().domains[seg.domain].contacts.len() == 2;
+            if double && seg.duration > 0.0 && self.clock < seg.start + seg.duration - 1e-9 {
+                let mut wb = self.whole_body.take().expect("checked above");
+                let r = self.whole_body_tick(&mut wb, pb, k, t, m);
+                self.whole_body = Some(wb);
+                if r? {
+                    return Ok(());
+                }
+            }
+        }
         // Double support: SoT₁ on the nominal reference, the clock at the real rate.
         self.patient_tau.fill(0.0);
         pb.sample_into(self.clock, &mut self.reference);
@@ -755,6 +925,265 @@ impl RehabilitationController {
         self.clock += dt;
         self.passive.tick(&self.reference, m)?;
         Ok(())
+    }
+
+    /// One tick of double-support segment `k` under the whole-body Virtual Guides (thesis
+    /// Appendix B): the patient's rate, saturated by the next step's feasibility (§B.2), the
+    /// references by Time Rescaling at the nominal time reached, every actuated joint on the path
+    /// (B.2) with the torque (B.3)–(B.4). `false` when the phase cannot be guided (its path could
+    /// not be built): SoT₁ plays it.
+    fn whole_body_tick(
+        &mut self,
+        wb: &mut WholeBodyGuides,
+        pb: &Playback,
+        k: usize,
+        t: f64,
+        m: &Measured<'_>,
+    ) -> Result<bool, RehabilitationError> {
+        let dt = self.passive.settings().dt;
+        let seg = pb.segments()[k];
+        if wb.phase.map(|p| p.segment) != Some(k) {
+            self.enter_whole_body(wb, pb, k, t)?;
+        }
+        let Some(mut ph) = wb.phase else {
+            return Ok(false);
+        };
+
+        let elapsed = (t - ph.t_start).max(0.0);
+        let max_rate = self.settings.max_rate;
+        // 1. Patient → the raw rate η̇ᵘ: the phase's pace, or (B.5) on the measured joints.
+        let (_, sd_now) = wb.path.arc_length(ph.eta);
+        let sigma_now = wb.path.arc_length(ph.eta).0;
+        let raw = match (&wb.patient, &self.patient) {
+            (Some(p), _) if ph.profiled => p.phase(elapsed)[1],
+            (_, SimulatedPatient::Torque(_)) => {
+                for (i, &j) in wb.joints.iter().enumerate() {
+                    wb.mq[i] = m.q[j];
+                    wb.mv[i] = m.v[j];
+                }
+                wb.path.eval(sigma_now, &mut wb.p, &mut wb.t, &mut wb.c);
+                let (kp, kd) = self.passive.joint_gains();
+                let s_dot = schedule_velocity(&wb.p, &wb.t, &wb.mq, &wb.mv, kp, kd);
+                if sd_now > 1e-9 { s_dot / sd_now } else { 1.0 }
+            }
+            _ => 1.0,
+        };
+        let raw = if raw.is_finite() { raw.clamp(0.0, max_rate) } else { 1.0 };
+        // 2. Next-step feasibility (§B.2) at the nominal CoM of the time reached (B.8)–(B.9).
+        pb.sample_segment_into(k, ph.eta, &mut self.scratch);
+        let bounds = ph.feasibility.map(|f| {
+            f.rate_bounds(
+                [self.scratch.com[0], self.scratch.com[1]],
+                [self.scratch.com_vel[0], self.scratch.com_vel[1]],
+                max_rate,
+            )
+        });
+        // The rate within the bounds, reached with an acceleration that keeps the LIP's CoP on
+        // the chord (the derivative of (B.9) in (2.17)); the bounds of the rate first.
+        let rate = match (bounds, ph.feasibility) {
+            (Some(b), Some(f)) if wb.saturation => {
+                let a = f.acceleration_bounds(
+                    [self.scratch.com[0], self.scratch.com[1]],
+                    [self.scratch.com_vel[0], self.scratch.com_vel[1]],
+                    [self.scratch.com_acc[0], self.scratch.com_acc[1]],
+                    ph.rate,
+                );
+                let wanted = raw.clamp(b.lo, b.hi);
+                let eta_ddot = ((wanted - ph.rate) / dt).clamp(a.lo.min(0.0), a.hi.max(0.0));
+                (ph.rate + eta_ddot * dt).clamp(b.lo, b.hi)
+            }
+            _ => raw,
+        };
+        let rate_dot = ((rate - ph.rate) / dt).clamp(-50.0, 50.0);
+        ph.rate = rate;
+        if let Some(rec) = self.ds_records.last_mut() {
+            let first = rec.rate_max == 0.0 && rec.rate_min == 0.0;
+            let (lo, hi) = if first { (rate, rate) } else { (rec.rate_min.min(rate), rec.rate_max.max(rate)) };
+            rec.rate_min = lo;
+            rec.rate_max = hi;
+            let (plo, phi) =
+                if first { (raw, raw) } else { (rec.patient_rate_min.min(raw), rec.patient_rate_max.max(raw)) };
+            rec.patient_rate_min = plo;
+            rec.patient_rate_max = phi;
+            rec.rate_end = rate;
+            rec.saturated_ticks += usize::from((rate - raw).abs() > 1e-12);
+            if let Some(b) = bounds {
+                rec.nominal_outside_ticks += usize::from(!(b.lo..=b.hi).contains(&1.0));
+                rec.unreachable_ticks += usize::from(!b.reachable);
+            }
+            rec.duration_s = elapsed;
+        }
+        // 3. The references of the time reached, by Time Rescaling (the logs', the patient's).
+        let info = self.tr.segment_reference_into(pb, k, ph.eta, rate, rate_dot, &mut self.reference);
+        // 4. Whole-body Virtual Guides (B.2)–(B.4): σ = s(η), the path's set-point and the PD,
+        // plus the feed-forward of the scheduled motion: its inverse dynamics on the two feet
+        // (Time Rescaling's, the artifact's torques at the nominal pace), the feed-forward SoT₁
+        // has in double support. (B.3) has the static gravity compensation instead; on two
+        // rolling edges the static torques were measured up to 270 N m away from the moving
+        // robot's at the rear ankle, beyond the drives' limits (docs/rehabilitation-controller.md).
+        let [sigma, sd, _] = wb.path.arc_length_derivatives(ph.eta);
+        let sigma_dot = sd * rate;
+        wb.path.eval(sigma, &mut wb.p, &mut wb.t, &mut wb.c);
+        for (i, &j) in wb.joints.iter().enumerate() {
+            wb.mq[i] = m.q[j];
+            wb.mv[i] = m.v[j];
+            wb.q[i] = wb.p[i];
+            wb.v[i] = wb.t[i] * sigma_dot;
+        }
+        {
+            let (kp, kd) = self.passive.joint_gains();
+            path_pd(&wb.p, &wb.t, sigma_dot, &wb.mq, &wb.mv, kp, kd, &mut wb.tau);
+        }
+        for (tau, ff) in wb.tau.iter_mut().zip(&self.reference.tau) {
+            *tau += ff;
+        }
+        // In double support the simulated patient is carried, as with SoT₁: no effort.
+        self.patient_tau.fill(0.0);
+        let clamped = self.passive.tick_joint_space(&self.reference, m, &wb.q, &wb.v, &wb.tau)?.torque_clamped;
+        if let Some(rec) = self.ds_records.last_mut() {
+            rec.torque_clamped_ticks += usize::from(clamped > 0);
+        }
+        self.state = ScheduleState {
+            split: false,
+            step: wb.phases_started.saturating_sub(1),
+            sigma,
+            sigma_dot,
+            sigma_dot_patient: raw * sd,
+            length: wb.path.length(),
+            nominal_rate: sd,
+            t_r: seg.start + ph.eta,
+            rate,
+            rate_dot,
+            pulls_on_ground: info.pulls_on_ground,
+        };
+        // The schedule advances; the phase ends when η reaches its nominal duration, somewhere
+        // in this tick: the next one starts there.
+        let next = ph.eta + rate * dt;
+        if next >= ph.duration - 1e-12 {
+            if let Some(rec) = self.ds_records.last_mut() {
+                rec.completed = true;
+                rec.duration_s = elapsed + (ph.duration - ph.eta) / rate.max(1e-9);
+            }
+            self.clock = seg.start + seg.duration + (next - ph.duration).min(dt);
+            wb.phase = None;
+        } else {
+            ph.eta = next;
+            self.clock = seg.start + next;
+            wb.phase = Some(ph);
+        }
+        Ok(true)
+    }
+
+    /// The start of double-support segment `k` under the whole-body Virtual Guides: the path of
+    /// every actuated joint from the playback's trajectory, blended from the last targets
+    /// (§3.2.3), and the LIP of §B.2. Allocates nothing but the phase's record.
+    fn enter_whole_body(
+        &mut self,
+        wb: &mut WholeBodyGuides,
+        pb: &Playback,
+        k: usize,
+        t: f64,
+    ) -> Result<(), RehabilitationError> {
+        let seg = pb.segments()[k];
+        let dt = self.passive.settings().dt;
+        let eta0 = (self.clock - seg.start).clamp(0.0, seg.duration);
+        let index = wb.phases_started;
+        wb.phases_started += 1;
+        // The path, from the last targets once the controller has run.
+        pb.sample_segment_into(k, 0.0, &mut self.scratch);
+        let started = self.passive.started();
+        {
+            let out = self.passive.output();
+            for (i, &j) in wb.joints.iter().enumerate() {
+                let a_t = (out.v_target[i] - self.prev2_v_t[i]) / dt;
+                let (dq, dv, da) = if started {
+                    (out.q_target[i] - self.scratch.q[j], out.v_target[i] - self.scratch.v[j], a_t - self.scratch.a[j])
+                } else {
+                    (0.0, 0.0, 0.0)
+                };
+                wb.blend.dq[i] = dq;
+                wb.blend.dv[i] = dv;
+                wb.blend.da[i] = da;
+            }
+        }
+        let built = {
+            let (path, scratch, joints, blend) = (&mut wb.path, &mut self.scratch, &wb.joints, &wb.blend);
+            let mut sample = |u: f64, q: &mut [f64], v: &mut [f64], a: &mut [f64]| {
+                pb.sample_segment_into(k, u, scratch);
+                for (i, &j) in joints.iter().enumerate() {
+                    q[i] = scratch.q[j];
+                    v[i] = scratch.v[j];
+                    a[i] = scratch.a[j];
+                }
+            };
+            path.build(seg.duration, &mut sample, Some(blend)).is_ok()
+        };
+        // §B.2: the nominal CoM segment, ω, and the chord of the double-support polygon.
+        let feasibility = if built { self.double_support_lip(wb, pb, k) } else { None };
+        let profiled = wb.patient.as_ref().is_some_and(|p| p.applies_to(index));
+        self.ds_records.push(DoubleSupportRecord {
+            phase: index,
+            segment: k,
+            start_s: t - eta0,
+            nominal_duration_s: seg.duration,
+            guided: built,
+            saturated: built && wb.saturation && feasibility.is_some(),
+            cop_chord_m: feasibility.map_or([0.0; 2], |f| f.cop),
+            segment_length_m: feasibility.map_or(0.0, |f| f.x_f),
+            ..DoubleSupportRecord::default()
+        });
+        wb.phase = built.then_some(GuidedPhase {
+            segment: k,
+            t_start: t - eta0,
+            eta: eta0,
+            rate: 1.0,
+            duration: seg.duration,
+            feasibility,
+            profiled,
+        });
+        Ok(())
+    }
+
+    /// The one-axis LIP of §B.2 for double-support segment `k`: the nominal CoM from its first
+    /// to its last point, ω from the mean nominal CoM height, and the polygon of the feet's
+    /// admissible CoP regions at the phase's start (each sole shrunk by the problem's
+    /// `cop_margin`; a rolling foot's edge, shrunk at its ends). `None` when the CoM does not
+    /// move along a line through the polygon.
+    fn double_support_lip(&mut self, wb: &mut WholeBodyGuides, pb: &Playback, k: usize) -> Option<NextStepFeasibility> {
+        let seg = pb.segments()[k];
+        let g = exo_model::model::STANDARD_GRAVITY;
+        let mut z = 0.0;
+        const N: usize = 10;
+        for i in 0..=N {
+            pb.sample_segment_into(k, seg.duration * i as f64 / N as f64, &mut self.scratch);
+            z += self.scratch.com[2] / (N + 1) as f64;
+        }
+        pb.sample_segment_into(k, seg.duration, &mut self.scratch);
+        let cf = [self.scratch.com[0], self.scratch.com[1]];
+        let vf = [self.scratch.com_vel[0], self.scratch.com_vel[1]];
+        pb.sample_segment_into(k, 0.0, &mut self.scratch);
+        let c0 = [self.scratch.com[0], self.scratch.com[1]];
+        forward_kinematics(&self.model, &mut self.fk_data, &self.scratch.q);
+        wb.polygon.clear();
+        for (&contact, &kind) in self.scratch.contacts.iter().zip(&self.scratch.contact_kinds) {
+            let x = exo_model::frame_placement(&self.model, &self.fk_data, self.feet_frames[contact]);
+            let [hl, hw] = self.soles[contact];
+            let (lx, ly) = ((hl - self.cop_margin[0]).max(0.0), (hw - self.cop_margin[1]).max(0.0));
+            let corners: [[f64; 2]; 4] = match kind {
+                ContactKind::HeelEdge => [[-hl, ly], [-hl, -ly], [-hl, ly], [-hl, -ly]],
+                ContactKind::ToeEdge => [[hl, ly], [hl, -ly], [hl, ly], [hl, -ly]],
+                _ => [[lx, ly], [lx, -ly], [-lx, -ly], [-lx, ly]],
+            };
+            for p in corners {
+                let r = &x.rot.0;
+                let w =
+                    [r[0][0] * p[0] + r[0][1] * p[1] + x.trans.0[0], r[1][0] * p[0] + r[1][1] * p[1] + x.trans.0[1]];
+                if wb.polygon.len() < wb.polygon.capacity() {
+                    wb.polygon.push(w);
+                }
+            }
+        }
+        NextStepFeasibility::new((g / z.max(1e-3)).sqrt(), c0, cf, vf, &wb.polygon).ok()
     }
 
     /// Lift-off at real time `t` into single-support segment `k`: builds the step's path from

@@ -23,6 +23,12 @@
 //!
 //! Both kinds apply to every single-support step, or to the steps listed in `steps` (0 for the
 //! first single support of the walk).
+//!
+//! A `[double_support]` table, with the fields of `[velocity]`, is the patient's pace in the
+//! double-support phases, its times from the start of each phase and `steps` the double supports
+//! it applies to (0 = the first of the walk). It is read only by the double-support Virtual
+//! Guides of thesis Appendix B (`--double-support vg`): with the default SoT₁ the double
+//! supports keep the nominal pace whatever the patient.
 
 use std::path::Path;
 
@@ -138,6 +144,7 @@ struct PatientFile {
     velocity: Option<VelocityProfile>,
     oscillation: Option<OscillationProfile>,
     torque: Option<TorqueProfile>,
+    double_support: Option<VelocityProfile>,
 }
 
 impl SimulatedPatient {
@@ -163,6 +170,27 @@ impl SimulatedPatient {
     pub fn load(path: &Path) -> Result<SimulatedPatient, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The `[double_support]` pace of a patient file's text, if it has one (thesis Appendix B;
+    /// validated as a `[velocity]` profile, errors naming `double_support.<field>`).
+    pub fn double_support_from_toml_str(text: &str, origin: &str) -> Result<Option<VelocityProfile>, String> {
+        let f: PatientFile = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
+        match f.double_support {
+            None => Ok(None),
+            Some(v) => {
+                SimulatedPatient::Velocity(v.clone())
+                    .validate()
+                    .map_err(|e| format!("{origin}: {}", e.replacen("velocity.", "double_support.", 1)))?;
+                Ok(Some(v))
+            }
+        }
+    }
+
+    /// [`SimulatedPatient::double_support_from_toml_str`] of a file.
+    pub fn load_double_support(path: &Path) -> Result<Option<VelocityProfile>, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::double_support_from_toml_str(&text, &path.display().to_string())
     }
 
     /// Every number finite, durations and the smoothing non-negative, η̄ ≥ 0.
@@ -288,6 +316,11 @@ impl SimulatedPatient {
 }
 
 impl VelocityProfile {
+    /// Whether the profile applies to phase `k` (0 = the first of its kind).
+    pub fn applies_to(&self, k: usize) -> bool {
+        self.steps.as_ref().is_none_or(|s| s.contains(&k))
+    }
+
     /// `(ηᵘ, η̇ᵘ, η̈ᵘ)` at `t` seconds after lift-off (the nominal step time reached, its rate,
     /// its acceleration), thesis (3.42) and Fig. 3.15. Exact: the Gaussian-smoothed box in
     /// closed form.

@@ -14,10 +14,18 @@
 //!
 //! A rescaled motion may need the ground to pull (`f_z ≤ 0`) or put its CoP outside the sole:
 //! that is reported ([`RescaledReference`]), not hidden — it is the thesis' point (Fig. 3.17).
-//! In double support the reference is the nominal one (TR acts in single support only).
+//!
+//! In double support (used by the double-support Virtual Guides of thesis Appendix B) the same
+//! chain rule gives the kinematics; the base rows are carried by the two feet's wrenches, a
+//! closed chain that leaves their internal wrench free: the wrenches that carry them with the
+//! least actuated torques, among those the contacts can exert (no moment about a rolling foot's
+//! edge), are taken
+//! ([`TimeRescaling::double_support_torques`]). The CoP, a function of the sum of the wrenches,
+//! does not depend on that choice.
 //!
 //! [`TimeRescaling::reference_into`] allocates nothing.
 
+use exo_model::artifact::ContactKind;
 use exo_model::{Data, FrameId, Model, ReferenceFrame, frame_jacobian, frame_placement, rnea};
 
 use crate::playback::{Playback, Reference};
@@ -25,11 +33,20 @@ use crate::playback::{Playback, Reference};
 /// What the inverse dynamics of the rescaled motion found.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RescaledReference {
-    /// The support foot's normal force [N] (single support), NaN in double support.
+    /// The normal force on the ground [N] (both feet's in double support).
     pub normal_force: f64,
     /// The rescaled motion needs the ground to pull: its CoP is then left at the support foot's
     /// origin.
     pub pulls_on_ground: bool,
+}
+
+/// What [`TimeRescaling::double_support_torques`] found: the contact wrenches, each about its
+/// frame's origin in world axes (force, then moment), their CoP and normal force.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DoubleSupportWrenches {
+    pub wrenches: [[f64; 6]; 2],
+    pub cop: [f64; 2],
+    pub normal_force: f64,
 }
 
 /// Inverse dynamics of rescaled references.
@@ -41,6 +58,10 @@ pub struct TimeRescaling {
     feet: Vec<FrameId>,
     v_nom: Vec<f64>,
     tau: Vec<f64>,
+    /// The first foot's Jacobian (6 × nv, row-major) while the second one is computed.
+    jac: Vec<f64>,
+    /// Sole half-length of each contact ([`TimeRescaling::set_sole_half_lengths`]).
+    sole_half_length: Vec<f64>,
 }
 
 impl TimeRescaling {
@@ -59,6 +80,8 @@ impl TimeRescaling {
             feet,
             v_nom: vec![0.0; model.nv()],
             tau: vec![0.0; model.nv()],
+            jac: vec![0.0; 6 * model.nv()],
+            sole_half_length: vec![0.0; contact_frames.len()],
         })
     }
 
@@ -89,7 +112,7 @@ impl TimeRescaling {
         out: &mut Reference,
     ) -> RescaledReference {
         pb.sample_segment_into(k, local, out);
-        if out.contacts.len() != 1 {
+        if out.contacts.is_empty() || out.contacts.len() > 2 {
             return RescaledReference { normal_force: f64::NAN, pulls_on_ground: false };
         }
         let nv = self.model.nv();
@@ -108,6 +131,21 @@ impl TimeRescaling {
                 out.dcm[k] += (v - out.com_vel[k]) / omega;
             }
             out.com_vel[k] = v;
+        }
+        if out.contacts.len() == 2 {
+            let contacts = [out.contacts[0], out.contacts[1]];
+            let kinds = [out.contact_kinds[0], out.contact_kinds[1]];
+            let (q, v, a) = (std::mem::take(&mut out.q), std::mem::take(&mut out.v), std::mem::take(&mut out.a));
+            let r = self.double_support_torques(&q, &v, &a, contacts, kinds, &mut out.tau);
+            (out.q, out.v, out.a) = (q, v, a);
+            if let Some(w) = r {
+                let pulls = w.normal_force <= 1e-6 * self.model.mass * g;
+                if !pulls {
+                    out.cop = w.cop;
+                }
+                return RescaledReference { normal_force: w.normal_force, pulls_on_ground: pulls };
+            }
+            return RescaledReference { normal_force: f64::NAN, pulls_on_ground: true };
         }
         // Inverse dynamics with the support foot's wrench (3.34).
         rnea(&self.model, &mut self.data, &out.q, &out.v, &out.a, &[]);
@@ -133,5 +171,158 @@ impl TimeRescaling {
         let pulls = fz <= 1e-6 * self.model.mass * g;
         out.cop = if pulls { [origin[0], origin[1]] } else { [origin[0] - ny / fz, origin[1] + nx / fz] };
         RescaledReference { normal_force: fz, pulls_on_ground: pulls }
+    }
+
+    /// The sole half-length of each contact (artifact order), where a rolling foot's edge is
+    /// (`ContactKind::contact_point`); 0 until set (the edge at the frame's origin).
+    pub fn set_sole_half_lengths(&mut self, half_lengths: &[f64]) {
+        for (s, &h) in self.sole_half_length.iter_mut().zip(half_lengths) {
+            *s = h;
+        }
+    }
+
+    /// Inverse dynamics of `(q, v, a)` in double support on the contacts `contacts` (indices in
+    /// the artifact's contact frames) of kinds `kinds`: the actuated torques
+    /// `(M q̈ + C)_a − J_aᵀ f` into `tau` (actuated order), with the contact wrenches that carry
+    /// the base rows, `J_bᵀ f = (M q̈ + C)_b`, and need the least actuated torques, among those
+    /// each contact can exert: any wrench on a flat sole; on a rolling foot, no moment about its
+    /// edge (the foot would roll about it). Returns the CoP of the wrenches' sum on the plane of the feet's mean height and
+    /// its normal force; `None` when the base rows cannot be carried. With `v = a = 0` the
+    /// torques are the double-support gravity compensation of thesis (B.3). Allocates nothing.
+    pub fn double_support_torques(
+        &mut self,
+        q: &[f64],
+        v: &[f64],
+        a: &[f64],
+        contacts: [usize; 2],
+        kinds: [ContactKind; 2],
+        tau: &mut [f64],
+    ) -> Option<DoubleSupportWrenches> {
+        use nalgebra::{Matrix6, SMatrix, SVector};
+        let nv = self.model.nv();
+        let feet = contacts.map(|c| self.feet[c]);
+        rnea(&self.model, &mut self.data, q, v, a, &[]);
+        self.tau.copy_from_slice(self.data.tau.as_slice());
+        let x = feet.map(|f| frame_placement(&self.model, &self.data, f));
+        {
+            let j0 = frame_jacobian(&self.model, &mut self.data, feet[0], ReferenceFrame::LocalWorldAligned);
+            for r in 0..6 {
+                for c in 0..nv {
+                    self.jac[r * nv + c] = j0[(r, c)];
+                }
+            }
+        }
+        let j1 = frame_jacobian(&self.model, &mut self.data, feet[1], ReferenceFrame::LocalWorldAligned);
+        let jac0 = &self.jac;
+        let jf = |foot: usize, r: usize, c: usize| if foot == 0 { jac0[r * nv + c] } else { j1[(r, c)] };
+        // The wrenches each contact can exert, about its frame's origin in world axes: the
+        // columns of B_i (6 × 6, a rolling foot's last column zero).
+        let mut basis = [SMatrix::<f64, 6, 6>::zeros(); 2];
+        for f in 0..2 {
+            let r = &x[f].rot.0;
+            let col = |k: usize| [r[0][k], r[1][k], r[2][k]];
+            let edge = match kinds[f] {
+                ContactKind::HeelEdge => Some(-self.sole_half_length[contacts[f]]),
+                ContactKind::ToeEdge => Some(self.sole_half_length[contacts[f]]),
+                _ => None,
+            };
+            match edge {
+                None => basis[f] = SMatrix::<f64, 6, 6>::identity(),
+                Some(e) => {
+                    // Force at the edge point d = R (e, 0, 0): moment d × f about the origin;
+                    // moments about the sole's x and z axes only.
+                    let d = col(0).map(|c| c * e);
+                    for k in 0..3 {
+                        let mut u = [0.0; 3];
+                        u[k] = 1.0;
+                        let m = [d[1] * u[2] - d[2] * u[1], d[2] * u[0] - d[0] * u[2], d[0] * u[1] - d[1] * u[0]];
+                        for i in 0..3 {
+                            basis[f][(i, k)] = u[i];
+                            basis[f][(3 + i, k)] = m[i];
+                        }
+                    }
+                    for (k, axis) in [col(0), col(2)].iter().enumerate() {
+                        for i in 0..3 {
+                            basis[f][(3 + i, 3 + k)] = axis[i];
+                        }
+                    }
+                }
+            }
+        }
+        // The wrenches f = B y that carry the base rows, G y = (M q̈ + C)_b with
+        // G = [J_b0ᵀ B_0, J_b1ᵀ B_1] (6 × 12), and give the least actuated torques:
+        // min ‖τ_a‖² + ε ‖y‖², τ_a = (M q̈ + C)_a − A y, by its KKT system (18 × 18). The
+        // closed chain's internal wrench is then the one a torque-minimising gait generator
+        // would pick (ε only regularises the zero columns of a rolling foot).
+        let mut gm = SMatrix::<f64, 6, 12>::zeros();
+        for (f, b) in basis.iter().enumerate() {
+            let jbt = Matrix6::from_fn(|i, r| jf(f, r, i));
+            let block = jbt * b;
+            gm.fixed_view_mut::<6, 6>(0, 6 * f).copy_from(&block);
+        }
+        const EPS: f64 = 1e-6;
+        let mut kkt = SMatrix::<f64, 18, 18>::zeros();
+        let mut rhs = SVector::<f64, 18>::zeros();
+        for jj in self.model.actuated().map(|jt| jt.idx) {
+            let mut row = SVector::<f64, 12>::zeros();
+            for f in 0..2 {
+                for c in 0..6 {
+                    row[6 * f + c] = (0..6).map(|r| jf(f, r, jj) * basis[f][(r, c)]).sum();
+                }
+            }
+            let t0 = self.tau[jj];
+            for i in 0..12 {
+                rhs[i] += row[i] * t0;
+                for k in 0..12 {
+                    kkt[(i, k)] += row[i] * row[k];
+                }
+            }
+        }
+        for i in 0..12 {
+            kkt[(i, i)] += EPS;
+            for r in 0..6 {
+                kkt[(12 + r, i)] = gm[(r, i)];
+                kkt[(i, 12 + r)] = gm[(r, i)];
+            }
+        }
+        for r in 0..6 {
+            rhs[12 + r] = self.tau[r];
+        }
+        let sol = kkt.lu().solve(&rhs)?;
+        if !sol.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let mut w = [[0.0f64; 6]; 2];
+        for (f, wf) in w.iter_mut().enumerate() {
+            let yf = sol.fixed_rows::<6>(6 * f);
+            let wv = basis[f] * yf;
+            for (r, x) in wf.iter_mut().enumerate() {
+                *x = wv[r];
+            }
+        }
+        for (k, jj) in self.model.actuated().map(|jt| jt.idx).enumerate() {
+            let mut t = self.tau[jj];
+            for (f, wf) in w.iter().enumerate() {
+                for (r, x) in wf.iter().enumerate() {
+                    t -= jf(f, r, jj) * x;
+                }
+            }
+            tau[k] = t;
+        }
+        // The sum of the wrenches about the world origin, and its CoP at the feet's mean height.
+        let o = x.map(|p| p.trans.0);
+        let (mut force, mut moment) = ([0.0f64; 3], [0.0f64; 3]);
+        for (wf, of) in w.iter().zip(&o) {
+            let fl = [wf[0], wf[1], wf[2]];
+            let cross = [of[1] * fl[2] - of[2] * fl[1], of[2] * fl[0] - of[0] * fl[2], of[0] * fl[1] - of[1] * fl[0]];
+            for i in 0..3 {
+                force[i] += fl[i];
+                moment[i] += wf[3 + i] + cross[i];
+            }
+        }
+        let h = 0.5 * (o[0][2] + o[1][2]);
+        let fz = force[2];
+        let cop = [(h * force[0] - moment[1]) / fz, (moment[0] + h * force[1]) / fz];
+        Some(DoubleSupportWrenches { wrenches: w, cop, normal_force: fz })
     }
 }

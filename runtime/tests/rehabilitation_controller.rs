@@ -312,3 +312,116 @@ fn optimal_planning_filters_a_fifty_percent_oscillation() {
         assert!(done.iter().any(|x| x.op_retimed_ticks > 0 && x.op_max_time_change_s > 0.01), "{gait}");
     }
 }
+
+fn run_double_support(kind: ControllerKind, gait: &str, patient: &str, saturation: Option<bool>) -> PlaySummary {
+    use exo_run::rehabilitation_controller::DoubleSupport;
+    let art = read_artifact(&root().join(format!("generated/{gait}.bin")), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, gait, BaseKind::Floating).unwrap();
+    let double_support = match saturation {
+        None => DoubleSupport::StackOfTasks,
+        Some(saturation) => DoubleSupport::VirtualGuides {
+            saturation,
+            patient: SimulatedPatient::double_support_from_toml_str(patient, "test patient").unwrap(),
+        },
+    };
+    let patient = SimulatedPatient::from_toml_str(patient, "test patient").unwrap();
+    let settings = PlaySettings { kind, patient, double_support, ..PlaySettings::default() };
+    play(art, gait, &model, &settings).unwrap()
+}
+
+/// Thesis Appendix B with the nominal patient: every double support of the foot-rolling walk is
+/// guided and saturated, the nominal pace lies within the next-step feasibility bounds at every
+/// tick (so it is never changed), and the walk is the default one's.
+#[test]
+fn double_support_virtual_guides_keep_the_nominal_walk() {
+    for kind in [ControllerKind::Tr, ControllerKind::Op] {
+        let vg = run_double_support(kind, "footrolling", "", Some(true));
+        let sot = run_double_support(kind, "footrolling", "", None);
+        assert!(!vg.fell && vg.diverged_at_s.is_none(), "{kind:?}: {:?}", vg.fell_at_s);
+        assert_eq!(vg.steps, sot.steps, "{kind:?}");
+        assert!(sot.per_double_support.is_empty());
+        assert_eq!(vg.double_support, "vg");
+        let ds = &vg.per_double_support;
+        assert!(ds.len() >= 8, "{kind:?}: {} double supports", ds.len());
+        for d in ds {
+            assert!(d.guided && d.saturated && d.completed, "{kind:?}: {d:?}");
+            assert_eq!(d.nominal_outside_ticks, 0, "{kind:?}: {d:?}");
+            assert_eq!(d.saturated_ticks, 0, "{kind:?}: {d:?}");
+            assert!((d.rate_min - 1.0).abs() < 1e-12 && (d.rate_max - 1.0).abs() < 1e-12, "{d:?}");
+            assert!((d.duration_s - d.nominal_duration_s).abs() < 2e-3, "{d:?}");
+            assert!(d.cop_chord_m[0] < d.cop_chord_m[1]);
+        }
+        assert!(
+            vg.max_com_error_m < sot.max_com_error_m + 0.01,
+            "{kind:?}: CoM error {} against {} with SoT₁",
+            vg.max_com_error_m,
+            sot.max_com_error_m
+        );
+    }
+}
+
+/// Thesis §B.2: a patient who slows down to 30 % in every double support makes the foot-rolling
+/// walk fall when the whole-body Virtual Guides follow them unsaturated; saturated by the next
+/// step's feasibility, the schedule is held near the nominal pace (the rolling double support's
+/// CoP chord is narrow), brought back to it at the end of each phase (B.11), and the walk goes on.
+#[test]
+fn next_step_feasibility_saturation_keeps_a_double_support_slow_down_walking() {
+    let patient = std::fs::read_to_string(root().join("problems/patients/ds_slow_down.toml")).unwrap();
+    let free = run_double_support(ControllerKind::Tr, "footrolling", &patient, Some(false));
+    assert!(free.fell, "unsaturated: the slow-down should make the walk fall");
+    let free_cd = &free.per_double_support[1];
+    assert!(free_cd.rate_min < 0.35, "{free_cd:?}");
+    for kind in [ControllerKind::Tr, ControllerKind::Op] {
+        let s = run_double_support(kind, "footrolling", &patient, Some(true));
+        assert!(!s.fell && s.diverged_at_s.is_none(), "{kind:?}: fell at {:?}", s.fell_at_s);
+        assert!(s.steps >= 9, "{kind:?}: {} steps", s.steps);
+        let ds = &s.per_double_support;
+        assert!(ds.iter().map(|d| d.saturated_ticks).sum::<usize>() > 100, "{kind:?}: {ds:?}");
+        for d in ds.iter().filter(|d| d.completed) {
+            // The patient asked for 0.3; the saturation let the pace no lower than its bound, and
+            // the phase ends at the nominal pace.
+            assert!(d.patient_rate_min < 0.35, "{d:?}");
+            assert!((d.rate_end - 1.0).abs() < 0.02, "{kind:?}: {d:?}");
+            assert_eq!(d.unreachable_ticks, 0, "{d:?}");
+        }
+        // The flat start double support can be slowed much more than the rolling ones.
+        assert!(ds[0].rate_min < 0.5 && ds[1].rate_min > 0.8, "{kind:?}: {:?} {:?}", ds[0], ds[1]);
+    }
+}
+
+#[test]
+fn double_support_virtual_guides_allocate_nothing() {
+    use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings};
+    use exo_run::rehabilitation_controller::{DoubleSupport, RehabilitationController, RehabilitationSettings};
+    let art = read_artifact(&root().join("generated/footrolling.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "footrolling", BaseKind::Floating).unwrap();
+    let feet = exo_run::play::feet_of(&art, "footrolling").unwrap();
+    let pb = Playback::new(art, 10.0, "footrolling").unwrap();
+    let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+    let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();
+    let text = std::fs::read_to_string(root().join("problems/patients/ds_slow_down.toml")).unwrap();
+    let ds_patient = SimulatedPatient::double_support_from_toml_str(&text, "x").unwrap();
+    assert!(ds_patient.is_some());
+    let soles = feet.iter().map(|f| [0.5 * f.length, 0.5 * f.width]).collect();
+    let settings = RehabilitationSettings {
+        double_support: DoubleSupport::VirtualGuides { saturation: true, patient: ds_patient },
+        ..RehabilitationSettings::default()
+    };
+    let mut rh =
+        RehabilitationController::new(&model, None, &pb, passive, SimulatedPatient::Nominal, soles, settings).unwrap();
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    let (mut q, mut v) = (r.q.clone(), r.v.clone());
+    let mut cop = r.cop;
+    rh.tick(&pb, 0.0, &Measured { q: &q, v: &v, cop }).unwrap();
+    let before = common::allocations();
+    for i in 1..6000 {
+        q.copy_from_slice(&rh.reference().q);
+        v.copy_from_slice(&rh.reference().v);
+        cop = rh.reference().cop;
+        rh.tick(&pb, i as f64 * 1e-3, &Measured { q: &q, v: &v, cop }).unwrap();
+    }
+    assert_eq!(common::allocations() - before, 0);
+    assert!(rh.double_supports().len() >= 5, "{} double supports", rh.double_supports().len());
+    assert!(rh.double_supports().iter().all(|d| d.guided), "{:?}", rh.double_supports());
+}

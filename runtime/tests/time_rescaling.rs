@@ -107,7 +107,7 @@ fn rescaled_cop_is_the_centroidal_one_of_the_rescaled_motion() {
 }
 
 #[test]
-fn slowing_down_moves_the_cop_and_double_support_is_nominal() {
+fn slowing_down_moves_the_cop_and_double_support_is_rescaled_too() {
     let (pb, model) = load("flatfoot");
     let mut tr = TimeRescaling::new(&model, &pb.artifact().contact_frames).unwrap();
     let (mut a, mut b) = (pb.reference(), pb.reference());
@@ -119,12 +119,109 @@ fn slowing_down_moves_the_cop_and_double_support_is_nominal() {
     let d_nom = (a.cop[1] - a.com[1]).abs();
     let d_slow = (b.cop[1] - b.com[1]).abs();
     assert!(d_slow < d_nom, "slow {d_slow} nominal {d_nom}");
-    // Double support: the nominal reference whatever the rate.
+    // Double support (thesis Appendix B): rescaled by the same chain rule, the two feet carrying
+    // the body.
     let ds = pb.segments().iter().find(|s| pb.artifact().domains[s.domain].contacts.len() == 2).unwrap();
     let t = ds.start + 0.5 * ds.duration;
     pb.sample_into(t, &mut a);
     let info = tr.reference_into(&pb, t, 0.5, 1.0, &mut b);
-    assert!(info.normal_force.is_nan());
-    assert_eq!(a.v, b.v);
-    assert_eq!(a.cop, b.cop);
+    assert!(!info.pulls_on_ground && info.normal_force > 0.5 * model.mass * 9.81, "{info:?}");
+    for (vb, va) in b.v.iter().zip(&a.v) {
+        assert!((vb - 0.5 * va).abs() < 1e-12);
+    }
+}
+
+/// Double-support instants of the walk (start, cyclic and stop double supports).
+fn double_support_times(pb: &Playback) -> Vec<f64> {
+    let mut ts = Vec::new();
+    for s in pb.segments() {
+        if pb.artifact().domains[s.domain].contacts.len() == 2 && s.duration > 0.0 {
+            for k in 1..8 {
+                ts.push(s.start + s.duration * k as f64 / 8.0);
+            }
+        }
+    }
+    ts
+}
+
+/// Thesis Appendix B needs the inverse dynamics of rescaled double supports: the two feet's
+/// wrenches carry the base rows exactly (`RNEA − Σ Jᵢᵀ wᵢ = [0; τ_a]`, recomputed here with the
+/// frames' Jacobians), a rolling foot exerts no moment about its edge, and among such wrenches
+/// the torques are the least: no smaller than the artifact's own (a feasible distribution).
+#[test]
+fn double_support_inverse_dynamics_balance_the_base_respect_the_edges_and_minimise_torques() {
+    use exo_model::{ReferenceFrame, frame_jacobian, frame_placement, rnea};
+    for gait in ["flatfoot", "footrolling"] {
+        let (pb, model) = load(gait);
+        let feet = exo_run::play::feet_of(pb.artifact(), gait).unwrap();
+        let half: Vec<f64> = feet.iter().map(|f| 0.5 * f.length).collect();
+        let mut tr = TimeRescaling::new(&model, &pb.artifact().contact_frames).unwrap();
+        tr.set_sole_half_lengths(&half);
+        let frames: Vec<_> = pb.artifact().contact_frames.iter().map(|f| model.frame_id(f).unwrap()).collect();
+        let (mut nominal, mut r) = (pb.reference(), pb.reference());
+        let mut data = Data::<f64>::new(&model);
+        let (mut worst_base, mut worst_edge, mut worst_cop, mut edges_seen) = (0.0f64, 0.0f64, 0.0f64, 0);
+        let mut tau = vec![0.0; model.nv() - 6];
+        for t in double_support_times(&pb) {
+            pb.sample_into(t, &mut nominal);
+            for (rate, rate_dot) in [(1.0, 0.0), (0.6, -2.0), (1.4, 3.0)] {
+                let info = tr.reference_into(&pb, t, rate, rate_dot, &mut r);
+                let contacts = [r.contacts[0], r.contacts[1]];
+                let kinds = [r.contact_kinds[0], r.contact_kinds[1]];
+                let w = tr.double_support_torques(&r.q, &r.v, &r.a, contacts, kinds, &mut tau).expect("solvable");
+                assert_eq!(tau, r.tau, "{gait} t = {t}: reference_into and double_support_torques agree");
+                assert!((info.normal_force - w.normal_force).abs() < 1e-9);
+                // RNEA − Σ Jᵀ w.
+                rnea(&model, &mut data, &r.q, &r.v, &r.a, &[]);
+                let mut residual: Vec<f64> = data.tau.iter().copied().collect();
+                for (f, &c) in contacts.iter().enumerate() {
+                    let j = frame_jacobian(&model, &mut data, frames[c], ReferenceFrame::LocalWorldAligned).clone();
+                    for col in 0..model.nv() {
+                        residual[col] -= (0..6).map(|row| j[(row, col)] * w.wrenches[f][row]).sum::<f64>();
+                    }
+                }
+                let scale = data.tau.iter().fold(1.0f64, |a, b| a.max(b.abs()));
+                for (i, x) in residual.iter().enumerate() {
+                    let expected = if i < 6 { 0.0 } else { tau[i - 6] };
+                    worst_base = worst_base.max((x - expected).abs() / scale);
+                }
+                // No moment about a rolling foot's edge, at the edge.
+                for (f, &c) in contacts.iter().enumerate() {
+                    let sign = match kinds[f] {
+                        exo_model::artifact::ContactKind::HeelEdge => -1.0,
+                        exo_model::artifact::ContactKind::ToeEdge => 1.0,
+                        _ => continue,
+                    };
+                    edges_seen += 1;
+                    let x = frame_placement(&model, &data, frames[c]);
+                    let rot = &x.rot.0;
+                    let d = [rot[0][0] * sign * half[c], rot[1][0] * sign * half[c], rot[2][0] * sign * half[c]];
+                    let (fo, n) = (&w.wrenches[f][..3], &w.wrenches[f][3..]);
+                    // n_edge = n − d × f.
+                    let cross = [d[1] * fo[2] - d[2] * fo[1], d[2] * fo[0] - d[0] * fo[2], d[0] * fo[1] - d[1] * fo[0]];
+                    let about = (0..3).map(|i| (n[i] - cross[i]) * rot[i][1]).sum::<f64>();
+                    worst_edge = worst_edge.max(about.abs());
+                }
+                if rate == 1.0 {
+                    worst_cop = worst_cop.max((r.cop[0] - nominal.cop[0]).hypot(r.cop[1] - nominal.cop[1]));
+                    let norm = |x: &[f64]| x.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    // The artifact's torques are one feasible distribution (up to its collocation
+                    // residual, a few N m between knots): ours are no larger.
+                    assert!(
+                        norm(&tau) <= norm(&nominal.tau) + 10.0,
+                        "{gait} t = {t}: ‖τ‖ = {} against the artifact's {}",
+                        norm(&tau),
+                        norm(&nominal.tau)
+                    );
+                }
+            }
+        }
+        assert!(worst_base < 1e-9, "{gait}: base rows carried within {worst_base} (relative)");
+        assert!(worst_edge < 1e-8, "{gait}: moment about an edge {worst_edge} N m");
+        // The CoP is a function of the wrenches' sum: the artifact's, within its collocation residual.
+        assert!(worst_cop < 5e-3, "{gait}: double-support CoP {worst_cop} m from the artifact's");
+        if gait == "footrolling" {
+            assert!(edges_seen > 0, "the foot-rolling double supports roll on edges");
+        }
+    }
 }
