@@ -79,6 +79,18 @@ struct WalkArgs {
     /// (thesis Appendix B); `vg-unsaturated` the same without the saturation (for comparison).
     #[arg(long, value_enum, default_value_t = DoubleSupportArg::Sot)]
     double_support: DoubleSupportArg,
+    /// The CoP reference of `--controller op`: `full-body`, the plan's LIP input plus the
+    /// full-body CoP residual of the nominal motion, held in the support polygon; `lip`, the
+    /// LIP input alone as in thesis (4.12) (docs/rehabilitation-controller.md, "The CoP of the
+    /// plan").
+    #[arg(long, value_enum, default_value_t = OpCopArg::FullBody)]
+    op_cop: OpCopArg,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum OpCopArg {
+    FullBody,
+    Lip,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -396,8 +408,12 @@ fn play_setup(
             },
         },
     };
+    if walk.op_cop == OpCopArg::Lip && kind != exo_run::play::ControllerKind::Op {
+        anyhow::bail!("--op-cop lip needs --controller op");
+    }
     let settings = exo_run::play::PlaySettings {
         double_support,
+        full_body_cop: walk.op_cop == OpCopArg::FullBody,
         duration: walk.duration,
         perturbations,
         controller,

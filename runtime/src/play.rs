@@ -40,6 +40,10 @@ pub struct PlaySettings {
     /// What drives its double supports: SoT₁ (default) or the whole-body Virtual Guides of
     /// thesis Appendix B, with the patient's double-support pace.
     pub double_support: DoubleSupport,
+    /// Optimal Planning: the CoP handed to the admittance is the full body's `u^opt + r(σ)`
+    /// (true, the default) or the thesis' LIP input `u^opt` (4.12)
+    /// (`RehabilitationSettings::full_body_cop`).
+    pub full_body_cop: bool,
     pub perturbations: PlantPerturbations,
     /// The robot-only model (exoskeleton masses), so that patient scaling
     /// applies to the patient's share of each body only (docs/plant.md);
@@ -71,6 +75,7 @@ impl Default for PlaySettings {
             kind: ControllerKind::Passive,
             patient: SimulatedPatient::Nominal,
             double_support: DoubleSupport::StackOfTasks,
+            full_body_cop: true,
             perturbations: PlantPerturbations::default(),
             robot: None,
             log: None,
@@ -263,6 +268,10 @@ pub struct PlaySummary {
     /// `sot` (SoT₁), `vg` or `vg_unsaturated` (thesis Appendix B), and per double support
     /// under the whole-body Virtual Guides (empty with SoT₁).
     pub double_support: &'static str,
+    /// `--controller op`: the CoP reference, "full_body" (`u^opt + r(σ)`) or "lip" (`u^opt`,
+    /// thesis (4.12)); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub op_cop: Option<&'static str>,
     pub per_double_support: Vec<DoubleSupportRecord>,
     /// Duration of every tick [µs] (fault monitor + estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
@@ -413,6 +422,7 @@ pub fn play(
                         Synchronisation::TimeRescaling
                     },
                     double_support: settings.double_support.clone(),
+                    full_body_cop: settings.full_body_cop,
                     ..RehabilitationSettings::default()
                 },
             )
@@ -489,6 +499,11 @@ pub fn play(
             (_, DoubleSupport::VirtualGuides { saturation: true, .. }) => "vg",
             (_, DoubleSupport::VirtualGuides { saturation: false, .. }) => "vg_unsaturated",
         },
+        op_cop: (settings.kind == ControllerKind::Op).then_some(if settings.full_body_cop {
+            "full_body"
+        } else {
+            "lip"
+        }),
         per_double_support: Vec::new(),
         tick_times_us: Vec::new(),
     };

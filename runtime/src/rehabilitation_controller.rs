@@ -84,7 +84,15 @@ pub struct RehabilitationSettings {
     pub max_rate: f64,
     /// Duration of the lift-off blend of the targets' acceleration [s] (`LiftOffBlend`).
     pub acceleration_window: f64,
+    /// Optimal Planning: plan the LIP with the full-body CoP residual of the nominal motion
+    /// (`FreeFinalTimePlanner::set_cop_residual`), so that the CoP handed to the admittance is
+    /// the full body's `u^opt + r(σ)`, in the polygon by construction; `false`: the thesis'
+    /// `p* = u^opt` (4.12).
+    pub full_body_cop: bool,
 }
+
+/// Samples of the CoP residual over a step.
+const RESIDUAL_SAMPLES_USED: usize = 41;
 
 impl Default for RehabilitationSettings {
     fn default() -> Self {
@@ -94,6 +102,7 @@ impl Default for RehabilitationSettings {
             path_intervals: 100,
             max_rate: 3.0,
             acceleration_window: 0.05,
+            full_body_cop: true,
         }
     }
 }
@@ -225,6 +234,10 @@ struct OptimalPlanningState {
     origin: [f64; 2],
     margin: [f64; 2],
     last_sigma_dot: f64,
+    /// The step's CoP residual r(σ) (`RehabilitationSettings::full_body_cop`), sampled at
+    /// lift-off.
+    residual: Vec<[f64; 2]>,
+    full_body_cop: bool,
 }
 
 struct Split {
@@ -403,7 +416,15 @@ impl RehabilitationController {
                     setup(format!("optimal planning: segment {k} ({}): {e}", art.domains[seg.domain].name))
                 })?);
             }
-            Some(OptimalPlanningState { planners, active: None, origin: [0.0; 2], margin, last_sigma_dot: 0.0 })
+            Some(OptimalPlanningState {
+                planners,
+                active: None,
+                origin: [0.0; 2],
+                margin,
+                last_sigma_dot: 0.0,
+                residual: vec![[0.0; 2]; RESIDUAL_SAMPLES_USED],
+                full_body_cop: settings.full_body_cop,
+            })
         } else {
             None
         };
@@ -752,7 +773,8 @@ impl RehabilitationController {
                     self.reference.com[a] = c + op.origin[a];
                     self.reference.com_vel[a] = cd;
                     self.reference.com_acc[a] = omega * omega * (c - p);
-                    self.reference.cop[a] = p + op.origin[a];
+                    // p^OP: the LIP input plus the full-body residual (zero without it).
+                    self.reference.cop[a] = p + o.cop_offset[a] + op.origin[a];
                     self.reference.dcm[a] = c + cd / omega + op.origin[a];
                 }
                 if let Some(rec) = self.records.last_mut() {
@@ -1256,7 +1278,18 @@ impl RehabilitationController {
                 if let Some(i) = op.planners.iter().position(|p| same_lip(p.step(), &nominal)) {
                     let own = *op.planners[i].step();
                     let step = NominalStep { omega: own.omega, polygon: own.polygon, ..nominal };
+                    // The full-body CoP residual of the nominal motion along the step,
+                    // r(σ) = p* − (c* − c̈*/ω²), σ the step's nominal time.
+                    let n = op.residual.len();
+                    for (j, r) in op.residual.iter_mut().enumerate() {
+                        let sigma = step.path_length * j as f64 / (n - 1) as f64;
+                        pb.sample_segment_into(k, sigma, &mut self.scratch);
+                        let w2 = step.omega * step.omega;
+                        *r = [0, 1].map(|a| self.scratch.cop[a] - (self.scratch.com[a] - self.scratch.com_acc[a] / w2));
+                    }
                     let planner = &mut op.planners[i];
+                    let residual: &[[f64; 2]] = if op.full_body_cop { &op.residual } else { &[] };
+                    let _ = planner.set_cop_residual(residual);
                     let r1 = planner.restart(NominalStep { initial: measured, ..step });
                     let r2 = if r1.is_err() { planner.restart(step) } else { Ok(()) };
                     if r1.is_ok() || r2.is_ok() {

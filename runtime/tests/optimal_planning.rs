@@ -773,3 +773,85 @@ fn bench_records_every_tick_within_the_work_bound() {
     assert_eq!(r.thesis.most_work.source, PlanSource::Bisection);
     assert!(r.thesis.max_work.0 > 10 && r.thesis.max_work.1 == 1);
 }
+
+/// A constant CoP residual `r` is the support polygon moved by `−r`: the planner with the
+/// residual on the polygon and the planner without one on the moved polygon make the same plans
+/// tick after tick (same T^opt, σ, u^opt), and the full-body CoP `u^opt + r` is reported. A
+/// varying residual keeps `u^opt + offset` in the polygon at every tick, the plan on the LIP
+/// dynamics and its terminal state.
+#[test]
+fn a_constant_cop_residual_is_the_polygon_moved_the_other_way() {
+    let syn = synthetic();
+    let step = syn.nominal_step();
+    let nominal_velocity = step.path_length / step.duration;
+    let r0 = [0.012, -0.006];
+    let moved = SupportPolygon {
+        x: Interval::new(step.polygon.x.lo - r0[0], step.polygon.x.hi - r0[0]).unwrap(),
+        y: Interval::new(step.polygon.y.lo - r0[1], step.polygon.y.hi - r0[1]).unwrap(),
+    };
+    let mut with = FreeFinalTimePlanner::new(step, PlannerSettings::default()).unwrap();
+    with.set_cop_residual(&[r0, r0, r0]).unwrap();
+    with.restart(step).unwrap();
+    let mut without =
+        FreeFinalTimePlanner::new(NominalStep { polygon: moved, ..step }, PlannerSettings::default()).unwrap();
+    let profile = VelocityProfile::figure_4_6();
+    let mut ticks = 0;
+    let mut retimed = 0;
+    while !with.is_finished() {
+        let v = profile.eta_dot(with.elapsed()) * nominal_velocity;
+        let (a, b) = (with.tick(v).unwrap(), without.tick(v).unwrap());
+        ticks += 1;
+        assert_eq!(a.source, b.source, "tick {ticks}");
+        assert!((a.optimal_time - b.optimal_time).abs() < 1e-9, "tick {ticks}: {a:?} vs {b:?}");
+        assert!((a.sigma - b.sigma).abs() < 1e-9, "tick {ticks}");
+        for (k, r) in r0.iter().enumerate() {
+            assert!((a.cop[k] - b.cop[k]).abs() < 1e-8, "tick {ticks}: {a:?} vs {b:?}");
+            assert!((a.cop_offset[k] - r).abs() < 1e-8, "tick {ticks}: {a:?}");
+        }
+        assert_eq!(b.cop_offset, [0.0; 2]);
+        retimed += usize::from((a.optimal_time - a.target_time).abs() > 1e-6);
+        assert!(ticks < 20_000);
+    }
+    assert!(without.is_finished());
+    assert!(retimed > 0, "the oscillation never reached the edge of the feasible set");
+
+    // A residual along the step: the full-body CoP in the polygon at every tick.
+    let mut planner = FreeFinalTimePlanner::new(step, PlannerSettings::default()).unwrap();
+    let samples: Vec<[f64; 2]> = (0..41)
+        .map(|i| {
+            let s = i as f64 / 40.0 * std::f64::consts::TAU;
+            [0.015 * s.sin(), 0.008 * (2.0 * s).cos()]
+        })
+        .collect();
+    planner.set_cop_residual(&samples).unwrap();
+    planner.restart(step).unwrap();
+    let (mut inside, mut ticks, mut worst) = (0, 0, 0.0f64);
+    while !planner.is_finished() {
+        ticks += 1;
+        let v = 1.3 * profile.eta_dot(planner.elapsed()) * nominal_velocity;
+        let out = planner.tick(v).unwrap();
+        let full = [out.cop[0] + out.cop_offset[0], out.cop[1] + out.cop_offset[1]];
+        assert!(step.polygon.x.violation(full[0]) == 0.0 && step.polygon.y.violation(full[1]) == 0.0, "{out:?}");
+        let r = planner.cop_residual_at(out.sigma);
+        // The plan bounds u + r at its input nodes, where r is sampled: between them the clamp
+        // takes off what r's curvature adds (sub-millimetre), more on a plan kept from an
+        // earlier tick.
+        let clamped = (out.cop_offset[0] - r[0]).abs().max((out.cop_offset[1] - r[1]).abs());
+        let fresh = matches!(out.source, PlanSource::Target | PlanSource::Bisection);
+        assert!(clamped < if fresh { 1e-4 } else { 1e-3 }, "tick {ticks}: clamped by {clamped} ({:?})", out.source);
+        worst = worst.max(clamped);
+        inside += usize::from(clamped < 1e-9);
+        if !planner.is_finished() {
+            let res = planner.plan().residuals(step.omega, &planner.boundary(), &step.polygon);
+            assert!(res.terminal_error < 1e-8, "{res:?}");
+        }
+    }
+    // Mostly the residual itself (to 1 nm), and the clamp did act.
+    assert!(2 * inside >= ticks && worst > 1e-5, "{inside} of {ticks} ticks unclamped, worst clamp {worst}");
+    let end = planner.state();
+    assert!((end.x.pos - step.terminal.x.pos).abs() < 1e-8 && (end.y.vel - step.terminal.y.vel).abs() < 1e-8);
+    // Bad residuals are refused.
+    assert!(planner.set_cop_residual(&[[0.0; 2]]).is_err());
+    assert!(planner.set_cop_residual(&[[0.0, f64::NAN], [0.0; 2]]).is_err());
+    assert!(planner.set_cop_residual(&vec![[0.0; 2]; 65]).is_err());
+}

@@ -274,6 +274,38 @@ fn optimal_planning_plans_every_step_with_its_cop_in_the_polygon() {
 }
 
 #[test]
+fn optimal_planning_with_the_nominal_patient_walks_like_time_rescaling() {
+    // Issue 13's acceptance, on both gaits: with the nominal patient `op` takes the steps `tr`
+    // takes, in the same times, the CoM within 2 cm of its reference, p^OP in the polygon. The
+    // full-body CoP residual is what brings the foot-rolling walk within 2 cm: with the thesis'
+    // p* = u^opt (4.12) its CoM strays 3.5 cm (docs/rehabilitation-controller.md, "The CoP of
+    // the plan").
+    for gait in ["flatfoot", "footrolling"] {
+        let tr = run_with(ControllerKind::Tr, gait, "").unwrap();
+        let op = run_with(ControllerKind::Op, gait, "").unwrap();
+        for s in [&tr, &op] {
+            assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{gait}: {s:?}");
+        }
+        assert_eq!(op.op_cop, Some("full_body"));
+        assert_eq!(op.per_step.len(), tr.per_step.len(), "{gait}");
+        for (a, b) in op.per_step.iter().zip(&tr.per_step) {
+            assert_eq!(a.completed, b.completed, "{gait}: {a:?} vs {b:?}");
+            assert!((a.duration_s - b.duration_s).abs() < 2e-3, "{gait}: {a:?} vs {b:?}");
+            assert!(a.op_planned && a.reference_cop_excursion_m == 0.0, "{gait}: {a:?}");
+            assert_eq!(a.op_empty_set_ticks, 0, "{gait}: {a:?}");
+        }
+        assert!((op.distance_m - tr.distance_m).abs() < 0.05, "{gait}: {} vs {} m", op.distance_m, tr.distance_m);
+        assert!(op.max_com_error_m < 0.02, "{gait}: CoM error {} m", op.max_com_error_m);
+    }
+    let art = read_artifact(&root().join("generated/footrolling.bin"), None).unwrap();
+    let model = exo_model::parse_urdf(&art.model_urdf, "footrolling", BaseKind::Floating).unwrap();
+    let settings = PlaySettings { kind: ControllerKind::Op, full_body_cop: false, ..PlaySettings::default() };
+    let lip = play(art, "footrolling", &model, &settings).unwrap();
+    assert_eq!(lip.op_cop, Some("lip"));
+    assert!(!lip.fell && lip.max_com_error_m > 0.025, "{}", lip.max_com_error_m);
+}
+
+#[test]
 fn optimal_planning_walks_the_thesis_slow_down_with_a_feasible_cop() {
     // Thesis Figs 3.19/4.2's profile on the flat-foot gait: with OP the walk completes 10 s and
     // p^OP stays in the support polygon at every tick; the planner follows the slow-down and

@@ -134,6 +134,9 @@ pub struct FixedTimeSolver {
     exp_neg_horizon: f64,
     /// Active-set changes of the axis QPs of the last [`FixedTimeSolver::solve`].
     last_iterations: usize,
+    /// Per variable and axis, a known offset `r` of the CoP: the bound (4.14) is on `u + r`
+    /// ([`FixedTimeSolver::set_cop_offsets`]); zero by default.
+    offsets: [[f64; 2 * MAX_PIECES]; 2],
 }
 
 impl FixedTimeSolver {
@@ -196,7 +199,29 @@ impl FixedTimeSolver {
             weights: [[0.0; 2 * MAX_PIECES]; 2],
             exp_neg_horizon: 0.0,
             last_iterations: 0,
+            offsets: [[0.0; 2 * MAX_PIECES]; 2],
         })
+    }
+
+    /// Known offsets `r` of the CoP at the input's variables of `axis` (piece starts and ends, in
+    /// order; missing ones zero): the polygon bound (4.14) becomes `u + r ∈ [u_m, u_M]`, the LIP
+    /// dynamics (4.4) stay on `u`. With `r` the difference between the full-body CoP and the LIP
+    /// CoP of the nominal motion, the plan's full-body CoP `u + r` stays in the polygon.
+    /// Allocates nothing.
+    pub fn set_cop_offsets(&mut self, axis: usize, offsets: &[f64]) {
+        let n = self.disc.variables_per_axis();
+        let b = self.polygon.axis(axis);
+        for i in 0..n {
+            let r = offsets.get(i).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
+            self.offsets[axis][i] = r;
+            self.ineq_rhs[axis][2 * i] = b.hi - r;
+            self.ineq_rhs[axis][2 * i + 1] = -(b.lo - r);
+        }
+    }
+
+    /// The offsets of [`FixedTimeSolver::set_cop_offsets`] for `axis`.
+    pub fn cop_offsets(&self, axis: usize) -> &[f64] {
+        &self.offsets[axis][..self.disc.variables_per_axis()]
     }
 
     /// LIP natural frequency.
@@ -275,8 +300,9 @@ impl FixedTimeSolver {
         }
         let mid = bounds.center();
         let (w0, w1) = (&self.weights[0][..n], &self.weights[1][..n]);
-        let c0: f64 = w0.iter().sum::<f64>() * mid;
-        let c1: f64 = w1.iter().sum::<f64>() * mid;
+        let r = &self.offsets[a][..n];
+        let c0: f64 = w0.iter().zip(r).map(|(w, r)| w * (mid - r)).sum();
+        let c1: f64 = w1.iter().zip(r).map(|(w, r)| w * (mid - r)).sum();
         let (r0, r1) = (b[0] - c0, b[1] - c1);
         // Directions: the normal of every generator, plus the two axes.
         let check = |d0: f64, d1: f64| -> bool {
@@ -333,7 +359,7 @@ impl FixedTimeSolver {
     /// Solves Problem 4.1 for duration `T` into `plan` (untouched unless
     /// [`FixedTimeOutcome::Solved`]). Allocation-free. The returned CoP is
     /// clamped into the polygon (the QP meets the bounds to its tolerance),
-    /// so the plan meets (4.14) exactly.
+    /// so the plan meets (4.14) exactly (`u + r` with offsets).
     pub fn solve(&mut self, bc: &BoundaryConditions, horizon: f64, plan: &mut Plan) -> FixedTimeOutcome {
         self.last_iterations = 0;
         if !Self::valid(bc, horizon) {
@@ -350,8 +376,8 @@ impl FixedTimeSolver {
                 status => return FixedTimeOutcome::Failed { axis: a, status },
             }
             let bounds = self.polygon.axis(a);
-            for (v, s) in values[a].iter_mut().zip(self.qp.solution()) {
-                *v = s.clamp(bounds.lo, bounds.hi);
+            for ((v, s), r) in values[a].iter_mut().zip(self.qp.solution()).zip(&self.offsets[a]) {
+                *v = s.clamp(bounds.lo - r, bounds.hi - r);
             }
         }
         plan.set_breaks(&self.breaks[..=pieces]);

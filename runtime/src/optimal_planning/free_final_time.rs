@@ -20,7 +20,7 @@
 //! §4.2.2); when it is two, only optimality of `T^opt` may be lost.
 
 use super::fixed_time::{Discretization, FixedTimeOutcome, FixedTimeSolver};
-use super::{BoundaryConditions, NominalStep, Plan, PlanningError};
+use super::{BoundaryConditions, MAX_PIECES, NominalStep, Plan, PlanningError};
 use crate::lip::LipState;
 use crate::qp::QpSettings;
 
@@ -155,8 +155,12 @@ pub struct TickOutput {
     pub sigma_dot: f64,
     /// `σ^opt_k` after integration over `dt`.
     pub sigma: f64,
-    /// CoP reference `u^opt_k(dt)` (Algorithm 1 output; `p^OP` of (4.12)).
+    /// CoP reference `u^opt_k(dt)` (Algorithm 1 output; `p^OP` of (4.12)): the LIP's input.
     pub cop: [f64; 2],
+    /// The step's CoP residual `r(σ)` at the new σ ([`FreeFinalTimePlanner::set_cop_residual`],
+    /// zero without one), less what would take `cop + r(σ)` out of the support polygon: the
+    /// full-body CoP of the plan is `cop + cop_offset`, always in the polygon.
+    pub cop_offset: [f64; 2],
     /// New current state `χ⁰ = χ^{u^opt_k}(dt)` (4.11).
     pub state: LipState,
     /// Where the plan comes from.
@@ -232,7 +236,14 @@ pub struct FreeFinalTimePlanner {
     state: LipState,
     sigma: f64,
     elapsed: f64,
+    /// The CoP residual `r(σ)` on a uniform grid over `[0, L]` (`residual_len` samples, none
+    /// when 0).
+    residual: [[f64; 2]; RESIDUAL_SAMPLES],
+    residual_len: usize,
 }
+
+/// The most samples of a CoP residual ([`FreeFinalTimePlanner::set_cop_residual`]).
+pub const RESIDUAL_SAMPLES: usize = 64;
 
 impl FreeFinalTimePlanner {
     /// Sets the planner up and runs the start-of-exercise check (§4.1.1):
@@ -275,7 +286,64 @@ impl FreeFinalTimePlanner {
             state: step.initial,
             sigma: 0.0,
             elapsed: 0.0,
+            residual: [[0.0; 2]; RESIDUAL_SAMPLES],
+            residual_len: 0,
         })
+    }
+
+    /// A known CoP residual along the step, `r(σ)` sampled on a uniform grid over `[0, L]`
+    /// (2 to [`RESIDUAL_SAMPLES`] samples, world-aligned; empty: none): the LIP keeps
+    /// `c̈ = ω² (c − u)` and the polygon bounds `u + r(σ)`, with σ at each input node by (4.13)
+    /// (`σ + (L − σ) t/T`). In the loop, `r` is the full-body CoP of the nominal motion minus its
+    /// LIP CoP `c − c̈/ω²`, so that the full-body CoP `u^opt + r` the robot realises stays in
+    /// the polygon. Takes effect at the next [`FreeFinalTimePlanner::restart`] or tick.
+    /// Allocates nothing.
+    pub fn set_cop_residual(&mut self, samples: &[[f64; 2]]) -> Result<(), PlanningError> {
+        if samples.len() == 1 || samples.len() > RESIDUAL_SAMPLES {
+            return Err(PlanningError::InvalidInput("a CoP residual needs 2 to RESIDUAL_SAMPLES samples"));
+        }
+        if samples.iter().flatten().any(|x| !x.is_finite()) {
+            return Err(PlanningError::InvalidInput("CoP residual samples must be finite"));
+        }
+        self.residual[..samples.len()].copy_from_slice(samples);
+        self.residual_len = samples.len();
+        Ok(())
+    }
+
+    /// `r(σ)` by linear interpolation (zero without a residual).
+    pub fn cop_residual_at(&self, sigma: f64) -> [f64; 2] {
+        let n = self.residual_len;
+        if n < 2 {
+            return [0.0; 2];
+        }
+        let l = self.step.path_length;
+        let u = if l > 0.0 { (sigma / l).clamp(0.0, 1.0) * (n - 1) as f64 } else { 0.0 };
+        let i = (u.floor() as usize).min(n - 2);
+        let f = u - i as f64;
+        let (a, b) = (self.residual[i], self.residual[i + 1]);
+        [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
+    }
+
+    /// The solver's CoP offsets at every input node for the current σ.
+    fn apply_residual(&mut self) {
+        let mut offsets = [[0.0; 2 * MAX_PIECES]; 2];
+        if self.residual_len >= 2 {
+            let disc = *self.solver.discretization();
+            let (l, sigma) = (self.step.path_length, self.sigma);
+            let mut start = 0.0;
+            for (k, f) in disc.fractions().iter().enumerate() {
+                for (e, frac) in [start, start + f].into_iter().enumerate() {
+                    let r = self.cop_residual_at(sigma + (l - sigma) * frac);
+                    offsets[0][2 * k + e] = r[0];
+                    offsets[1][2 * k + e] = r[1];
+                }
+                start += f;
+            }
+        }
+        let n = self.solver.discretization().variables_per_axis();
+        for (a, o) in offsets.iter().enumerate() {
+            self.solver.set_cop_offsets(a, &o[..n]);
+        }
     }
 
     /// Starts a new step on the same LIP (`ω` and support polygon equal to those this planner
@@ -287,10 +355,17 @@ impl FreeFinalTimePlanner {
         if step.omega != self.step.omega || step.polygon != self.step.polygon {
             return Err(PlanningError::InvalidInput("restart needs the same omega and support polygon"));
         }
+        let (old_step, old_sigma) = (self.step, self.sigma);
+        (self.step, self.sigma) = (step, 0.0);
+        self.apply_residual();
         let mut plan = Plan::empty();
         match self.solver.solve(&step.boundary(), step.duration, &mut plan) {
             FixedTimeOutcome::Solved => {}
-            _ => return Err(PlanningError::NominalStepInfeasible { duration: step.duration }),
+            _ => {
+                (self.step, self.sigma) = (old_step, old_sigma);
+                self.apply_residual();
+                return Err(PlanningError::NominalStepInfeasible { duration: step.duration });
+            }
         }
         self.step = step;
         self.plan = plan;
@@ -437,6 +512,9 @@ impl FreeFinalTimePlanner {
         let dt = self.settings.dt;
         let mut work = Work::default();
         let t0 = self.plan.duration();
+        if self.residual_len >= 2 {
+            self.apply_residual();
+        }
         let source = match target {
             Some(t) if t0 >= self.settings.min_replan_horizon => self.solve_free_final_time(t, &mut work),
             _ => PlanSource::Committed,
@@ -450,6 +528,13 @@ impl FreeFinalTimePlanner {
         let cop = self.plan.cop_at(step);
         self.plan.advance(step);
         self.elapsed += step;
+        // The full-body CoP `u + r(σ)` held in the polygon: the plan bounds it at its input
+        // nodes only, and a plan kept from an earlier tick was bounded with that tick's offsets.
+        let r = self.cop_residual_at(self.sigma);
+        let cop_offset = [0, 1].map(|a| {
+            let b = self.step.polygon.axis(a);
+            (cop[a] + r[a]).clamp(b.lo, b.hi) - cop[a]
+        });
         Ok(TickOutput {
             target_velocity,
             target_time: target
@@ -458,6 +543,7 @@ impl FreeFinalTimePlanner {
             sigma_dot,
             sigma: self.sigma,
             cop,
+            cop_offset,
             state: self.state,
             source,
             target_valid: target.is_some(),
