@@ -107,6 +107,12 @@ pub enum Series {
         /// Color.
         color: RGBColor,
     },
+    /// Filled rectangles `[x.0, x.1] × [y.0, y.1]`, each with its own color and an optional
+    /// text at its centre (a heatmap's cells); no legend entry.
+    Cells {
+        /// The cells.
+        cells: Vec<Cell>,
+    },
     /// Draws nothing: enlarges the data range to contain the box
     /// `[x.0, x.1] × [y.0, y.1]` (e.g. for an equal-aspect chart).
     Extent {
@@ -115,6 +121,28 @@ pub enum Series {
         /// y range.
         y: (f64, f64),
     },
+}
+
+/// One cell of [`Series::Cells`].
+#[derive(Clone, Debug)]
+pub struct Cell {
+    /// x range.
+    pub x: (f64, f64),
+    /// y range.
+    pub y: (f64, f64),
+    /// Fill color.
+    pub color: RGBColor,
+    /// Text drawn at the centre (empty: none).
+    pub text: String,
+}
+
+/// The color of `value` ∈ [0, 1] on a red → yellow → green scale (a success rate).
+pub fn rate_color(value: f64) -> RGBColor {
+    let v = if value.is_finite() { value.clamp(0.0, 1.0) } else { 0.0 };
+    let lerp = |a: u8, b: u8, f: f64| (a as f64 + (b as f64 - a as f64) * f).round() as u8;
+    let (red, yellow, green) = ((215u8, 48u8, 39u8), (254u8, 224u8, 139u8), (26u8, 152u8, 80u8));
+    let (a, b, f) = if v < 0.5 { (red, yellow, 2.0 * v) } else { (yellow, green, 2.0 * v - 1.0) };
+    RGBColor(lerp(a.0, b.0, f), lerp(a.1, b.1, f), lerp(a.2, b.2, f))
 }
 
 /// One panel (chart) of a figure.
@@ -165,6 +193,10 @@ fn data_range(panel: &Panel) -> ((f64, f64), (f64, f64)) {
                 see(x.0, y.0);
                 see(x.1, y.1);
             }
+            Series::Cells { cells } => cells.iter().for_each(|c| {
+                see(c.x.0, c.y.0);
+                see(c.x.1, c.y.1);
+            }),
             Series::HLine { .. } | Series::VLine { .. } => {}
         }
     }
@@ -221,10 +253,16 @@ pub fn equal_aspect(series: &[Series], ratio: f64) -> Series {
 
 /// Writes the panels stacked vertically into a PNG of `width × height`.
 pub fn write_png(path: &Path, panels: &[Panel], width: u32, height: u32) -> Result<()> {
+    write_png_grid(path, panels, 1, width, height)
+}
+
+/// [`write_png`] with the panels laid out in `columns` columns (row by row).
+pub fn write_png_grid(path: &Path, panels: &[Panel], columns: usize, width: u32, height: u32) -> Result<()> {
     register_fonts();
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE)?;
-    let areas = root.split_evenly((panels.len().max(1), 1));
+    let columns = columns.clamp(1, panels.len().max(1));
+    let areas = root.split_evenly((panels.len().max(1).div_ceil(columns), columns));
     for (panel, area) in panels.iter().zip(areas.iter()) {
         let ((x0, x1), (dy0, dy1)) = data_range(panel);
         let (y0, y1) = panel.y_range.unwrap_or((dy0, dy1));
@@ -309,8 +347,39 @@ pub fn write_png(path: &Path, panels: &[Panel], width: u32, height: u32) -> Resu
                         anno.label(label.as_str()).legend(move |(x, y)| Circle::new((x + 9, y), 3, c.filled()));
                     }
                 }
+                Series::Cells { cells } => {
+                    let finite = |c: &&Cell| [c.x.0, c.x.1, c.y.0, c.y.1].iter().all(|v| v.is_finite());
+                    chart.draw_series(
+                        cells
+                            .iter()
+                            .filter(finite)
+                            .map(|c| Rectangle::new([(c.x.0, c.y.0), (c.x.1, c.y.1)], c.color.filled())),
+                    )?;
+                    chart.draw_series(cells.iter().filter(finite).filter(|c| !c.text.is_empty()).map(|c| {
+                        Text::new(
+                            c.text.clone(),
+                            (0.5 * (c.x.0 + c.x.1), 0.5 * (c.y.0 + c.y.1)),
+                            ("sans-serif", 11).into_font().color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+                                plotters::style::text_anchor::HPos::Center,
+                                plotters::style::text_anchor::VPos::Center,
+                            )),
+                        )
+                    }))?;
+                }
                 Series::Extent { .. } => {}
             }
+        }
+        let labelled = panel.series.iter().any(|s| match s {
+            Series::Line { label, .. }
+            | Series::VSegments { label, .. }
+            | Series::HLine { label, .. }
+            | Series::VLine { label, .. }
+            | Series::Polygon { label, .. }
+            | Series::Points { label, .. } => !label.is_empty(),
+            Series::Cells { .. } | Series::Extent { .. } => false,
+        });
+        if !labelled {
+            continue;
         }
         chart
             .configure_series_labels()
@@ -330,8 +399,13 @@ static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 /// the directory of `path` (named `.<file>.<pid>.<n>.tmp.png`), then renamed
 /// onto `path`. On error `path` is untouched and the temporary file removed.
 pub fn write_png_atomic(path: &Path, panels: &[Panel], width: u32, height: u32) -> Result<()> {
+    write_png_atomic_grid(path, panels, 1, width, height)
+}
+
+/// [`write_png_grid`], atomically as [`write_png_atomic`].
+pub fn write_png_atomic_grid(path: &Path, panels: &[Panel], columns: usize, width: u32, height: u32) -> Result<()> {
     let tmp = temp_path(path)?;
-    let result = write_png(&tmp, panels, width, height).and_then(|()| {
+    let result = write_png_grid(&tmp, panels, columns, width, height).and_then(|()| {
         std::fs::rename(&tmp, path).with_context(|| format!("renaming the figure onto {}", path.display()))
     });
     if result.is_err() {

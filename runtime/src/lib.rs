@@ -3,6 +3,7 @@
 //! The controllers of thesis chapters 2-4 run here at 1 kHz. The runtime
 //! shares `exo-model` with the optimizer and never links Ipopt.
 
+pub mod campaign;
 pub mod estimator;
 pub mod fault_monitor;
 pub mod lip;

@@ -107,6 +107,48 @@ enum ControllerArg {
     Op,
 }
 
+#[derive(clap::Args)]
+struct CampaignRunArgs {
+    /// The campaign file (TOML, problems/campaigns/).
+    #[arg(required = true)]
+    campaign: Option<std::path::PathBuf>,
+    /// Output directory (runs.jsonl, summary.json, report.md, figures).
+    #[arg(short = 'o', long = "out", required_unless_present_any = ["emit_slurm", "dry_run"])]
+    out: Option<std::path::PathBuf>,
+    /// Worker threads, one plant each (default: the machine's cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Run only the runs whose index is I modulo N (0 ≤ I < N), e.g. `--shard 0/4`.
+    #[arg(long)]
+    shard: Option<exo_run::campaign::Shard>,
+    /// Continue the campaign in DIR: skip the runs it holds.
+    #[arg(long)]
+    resume: bool,
+    /// Write a Slurm array script (one shard per task), its merge job and submit.sh into this
+    /// directory instead of running.
+    #[arg(long)]
+    emit_slurm: Option<std::path::PathBuf>,
+    /// Shards (array tasks) of --emit-slurm.
+    #[arg(long, default_value_t = 4)]
+    shards: usize,
+    /// Print the plan (cells feasible and not, runs per controller) and run nothing.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+#[derive(Subcommand)]
+enum CampaignCommand {
+    /// Merge the shard directories of one campaign.
+    Merge {
+        #[arg(required = true)]
+        dirs: Vec<std::path::PathBuf>,
+        #[arg(short = 'o', long = "out")]
+        out: std::path::PathBuf,
+    },
+    /// Redraw a campaign directory's figures and report.md from its results.
+    Report { dir: std::path::PathBuf },
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Walk a gait artifact in closed loop on the simulated plant.
@@ -148,6 +190,16 @@ enum Command {
         /// One JSON object (every case and the counts) instead of the table.
         #[arg(long)]
         json: bool,
+    },
+    /// A campaign of simulated patients (thesis §3.3.2, §4.2.3; docs/campaigns.md):
+    /// `campaign FILE -o DIR` runs it, `campaign merge DIR... -o OUT` merges shards,
+    /// `campaign report DIR` redraws its figures.
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+    Campaign {
+        #[command(subcommand)]
+        what: Option<CampaignCommand>,
+        #[command(flatten)]
+        run: CampaignRunArgs,
     },
     /// Feasible final times and velocities along the nominal CoM trajectory
     /// (thesis §4.2.1, Figures 4.4/4.5): CSV and PNG.
@@ -515,6 +567,124 @@ fn sweep_command(walk: &WalkArgs, sweep: &exo_run::sweep::SweepSettings, json: b
         r.pushes_walked, r.pushes, r.masses_walked, r.masses
     );
     Ok(())
+}
+
+fn campaign_command(what: Option<CampaignCommand>, args: CampaignRunArgs) -> anyhow::Result<()> {
+    use exo_run::campaign;
+    use std::io::IsTerminal;
+    let print = |s: &campaign::Summary, dir: &std::path::Path| {
+        for (name, c) in &s.controllers {
+            println!(
+                "{name}: {} runs, {} fell ({:.1} %), {} errors, {} diverged",
+                c.runs,
+                c.fell,
+                100.0 * c.fall_rate,
+                c.errors,
+                c.diverged
+            );
+        }
+        println!(
+            "q_tr: {}/{} profiles respect the unilateral force; {} infeasible cells; {} of {} runs done in {}{}",
+            s.q_tr_respecting,
+            s.q_tr_profiles,
+            s.infeasible_cells,
+            s.done_runs,
+            s.planned_runs,
+            dir.display(),
+            if s.complete { "" } else { " (incomplete: --resume to finish)" }
+        );
+    };
+    match what {
+        Some(CampaignCommand::Merge { dirs, out }) => {
+            let s = campaign::merge(&dirs, &out)?;
+            print(&s, &out);
+            anyhow::ensure!(s.complete, "the merged shards miss {} runs", s.planned_runs - s.done_runs);
+            Ok(())
+        }
+        Some(CampaignCommand::Report { dir }) => {
+            campaign::report(&dir)?;
+            println!("wrote {}/report.md and its figures", dir.display());
+            Ok(())
+        }
+        None => {
+            let path = args.campaign.ok_or_else(|| anyhow::anyhow!("a campaign file is needed"))?;
+            let c = campaign::Campaign::load(&path)?;
+            if let Some(dir) = &args.emit_slurm {
+                let exe = std::env::current_exe()?;
+                let jobs = args.jobs.unwrap_or(1);
+                for f in campaign::emit_slurm(&path, dir, args.shards, &exe, jobs)? {
+                    println!("wrote {}", f.display());
+                }
+                return Ok(());
+            }
+            if args.dry_run {
+                let plan = campaign::plan_file(&c)?;
+                let count = |j: campaign::Job| plan.runs.iter().filter(|r| r.job == j).count();
+                println!(
+                    "{}: {} cells ({} feasible, {} infeasible); runs: {} passive, {} tr, {} op, {} q_tr; {} in all",
+                    c.name,
+                    plan.feasible.len() + plan.infeasible.len(),
+                    plan.feasible.len(),
+                    plan.infeasible.len(),
+                    count(campaign::Job::Passive),
+                    count(campaign::Job::Tr),
+                    count(campaign::Job::Op),
+                    count(campaign::Job::QTr),
+                    plan.runs.len()
+                );
+                return Ok(());
+            }
+            let out = args.out.ok_or_else(|| anyhow::anyhow!("-o DIR is needed"))?;
+            let settings = campaign::RunSettings {
+                jobs: args.jobs.unwrap_or_else(|| campaign::RunSettings::default().jobs).max(1),
+                shard: args.shard,
+                resume: args.resume,
+            };
+            let terminal = std::io::stderr().is_terminal();
+            let last = std::sync::Mutex::new(0.0f64);
+            let progress = |p: campaign::Progress| {
+                let rate = if p.elapsed_s > 0.0 { p.done as f64 / p.elapsed_s } else { 0.0 };
+                let eta = if rate > 0.0 { (p.total - p.done) as f64 / rate } else { 0.0 };
+                let line = format!(
+                    "campaign: {}/{} runs ({:.1} %), {:.2} runs/s, ETA {:.0}m{:02.0}s, {} fell, {} errors",
+                    p.done,
+                    p.total,
+                    100.0 * p.done as f64 / p.total.max(1) as f64,
+                    rate,
+                    (eta / 60.0).floor(),
+                    eta % 60.0,
+                    p.fell,
+                    p.errors
+                );
+                if terminal {
+                    eprint!("\r{line}\x1b[K");
+                    if p.done == p.total {
+                        eprintln!();
+                    }
+                } else {
+                    let mut l = last.lock().unwrap_or_else(|e| e.into_inner());
+                    if p.elapsed_s - *l >= 10.0 || p.done == p.total {
+                        *l = p.elapsed_s;
+                        eprintln!("{line}");
+                    }
+                }
+            };
+            // Ctrl-C: finish the runs in flight, keep what is done (--resume continues).
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let flag = stop.clone();
+            ctrlc::set_handler(move || {
+                if flag.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                    std::process::exit(130);
+                }
+                eprintln!("\ncampaign: stopping after the runs in flight (--resume continues)");
+            })?;
+            let s = campaign::run_file(&c, &out, &settings, &progress, Some(&stop))?;
+            print(&s, &out);
+            println!("{:.1} s, {:.2} runs/s", s.wall_s, s.runs_per_s);
+            anyhow::ensure!(s.complete, "stopped before the end");
+            Ok(())
+        }
+    }
 }
 
 fn report(result: anyhow::Result<()>) -> ExitCode {
@@ -935,6 +1105,7 @@ fn main() -> ExitCode {
             };
             report(sweep_command(&walk, &sweep, json))
         }
+        Command::Campaign { what, run } => report(campaign_command(what, run)),
         Command::FeasibleSet { out, samples, grid, nodes, continuous } => {
             report(feasible_set(&out, samples, grid, nodes, continuous))
         }

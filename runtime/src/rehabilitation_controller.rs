@@ -350,6 +350,28 @@ pub struct RehabilitationController {
     ds_records: Vec<DoubleSupportRecord>,
 }
 
+/// Whether a prescribed patient phase fits every single-support step of the walk it applies to:
+/// its velocity change must be over before the step's nominal end (σ < L_max, thesis Fig. 4.7
+/// footnote); the error names the first step that it does not fit. Patients without a
+/// prescribed phase always fit.
+pub fn patient_fits(pb: &Playback, patient: &SimulatedPatient) -> Result<(), String> {
+    if patient.phase(0.0).is_none() {
+        return Ok(());
+    }
+    let mut step = 0;
+    for seg in pb.segments() {
+        if pb.artifact().domains[seg.domain].contacts.len() == 1 {
+            if patient.applies_to(step)
+                && let Some(Err(e)) = patient.step_end(seg.duration)
+            {
+                return Err(format!("patient: step {step}: {e}"));
+            }
+            step += 1;
+        }
+    }
+    Ok(())
+}
+
 impl RehabilitationController {
     /// The controller for `model` playing `pb`: `passive` is the support-leg controller (its
     /// gains give the swing PD (3.8) too), `robot` the robot-only model of (3.9) (the full model
@@ -437,20 +459,7 @@ impl RehabilitationController {
                 leg_joints.iter().map(Vec::len).collect::<Vec<_>>()
             )));
         }
-        // A velocity profile must fit every step it applies to (thesis Fig. 4.7 footnote).
-        if patient.phase(0.0).is_some() {
-            let mut step = 0;
-            for seg in pb.segments() {
-                if art.domains[seg.domain].contacts.len() == 1 {
-                    if patient.applies_to(step)
-                        && let Some(Err(e)) = patient.step_end(seg.duration)
-                    {
-                        return Err(setup(format!("patient: step {step}: {e}")));
-                    }
-                    step += 1;
-                }
-            }
-        }
+        patient_fits(pb, &patient).map_err(setup)?;
         let actuated_pos: Vec<usize> = {
             let act: Vec<usize> = model.actuated().map(|j| j.idx).collect();
             let mut pos = vec![usize::MAX; model.nv()];
@@ -1335,7 +1344,7 @@ fn same_lip(a: &NominalStep, b: &NominalStep) -> bool {
 
 /// Distances of the reference CoP outside two rectangles centred on the support foot's sole
 /// frame (yawed with it; half-length, half-width), at the reference configuration.
-fn sole_excursions(
+pub fn sole_excursions(
     model: &Model,
     data: &mut Data<f64>,
     r: &Reference,
