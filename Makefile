@@ -13,7 +13,7 @@ APT_PACKAGES := coinor-libipopt-dev libmujoco-dev libclang-dev pkg-config \
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 OUT ?= out
 
-.PHONY: setup build demo footrolling test fuzz bench clean
+.PHONY: setup build demo footrolling test fuzz bench test-slurm campaign clean
 
 ## setup: install the Debian packages that are missing (only those).
 setup:
@@ -92,6 +92,24 @@ bench: build
 	./target/release/exo-run bench op
 	./target/release/exo-run bench tick
 	./target/release/exo-run bench sot
+
+## test-slurm: Debian's slurm-wlm and munge (installed if missing), a single-node Slurm on
+## localhost, the smoke campaign as an array job and its merge, compared with the
+## single-process run byte for byte (scripts/test-slurm.sh; needs root or sudo).
+test-slurm: build
+	@for p in slurm-wlm munge; do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "install ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "test-slurm: installing$$missing"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
+	fi
+	$(SUDO) env EXO_RUN=$(CURDIR)/target/release/exo-run CAMPAIGN=$(CURDIR)/problems/campaigns/smoke.toml \
+	  ./scripts/test-slurm.sh
+
+## campaign: the thesis' Fig. 4.7 campaign (TR against OP, about 2900 walks) into $(OUT)/figure_4_7.
+campaign: build
+	./target/release/exo-run campaign problems/campaigns/figure_4_7.toml -o $(OUT)/figure_4_7 --resume
 
 clean:
 	$(CARGO) clean
