@@ -128,6 +128,18 @@ impl GoldfarbIdnani {
         if hessian.len() != n * n || hessian.iter().any(|v| !v.is_finite()) {
             return QpStatus::InvalidInput;
         }
+        // A trailing identity block (H = diag(H₁, I), as the slack variables of the Stack of
+        // Tasks' levels): its rows of L and of J = L⁻ᵀ are those of I, exactly what the general
+        // loops would compute from its zeros, so only the leading block is factorized.
+        let mut lead = n;
+        while lead > 0 {
+            let i = lead - 1;
+            let row = &hessian[i * n..(i + 1) * n];
+            if row[i] != 1.0 || row[..i].iter().chain(&row[i + 1..]).any(|&v| v != 0.0) {
+                break;
+            }
+            lead -= 1;
+        }
         // Cholesky H = L Lᵀ, L lower, row-major.
         let l = &mut self.chol;
         l.fill(0.0);
@@ -135,7 +147,10 @@ impl GoldfarbIdnani {
         for i in 0..n {
             max_diag = max_diag.max(hessian[i * n + i].abs());
         }
-        for i in 0..n {
+        for i in lead..n {
+            l[i * n + i] = 1.0;
+        }
+        for i in 0..lead {
             for k in 0..=i {
                 let mut sum = hessian[i * n + k];
                 for p in 0..k {
@@ -155,9 +170,12 @@ impl GoldfarbIdnani {
         // y is column c of L⁻¹ i.e. J[c][*] = y (J = (L⁻¹)ᵀ ⇒ J[a][c] = L⁻¹[c][a]).
         let j0 = &mut self.j0;
         j0.fill(0.0);
-        for c in 0..n {
-            // y = L⁻¹ e_c; y[a] = 0 for a < c.
-            for a in c..n {
+        for c in lead..n {
+            j0[c * n + c] = 1.0;
+        }
+        for c in 0..lead {
+            // y = L⁻¹ e_c; y[a] = 0 for a < c (and for a ≥ lead, the identity block).
+            for a in c..lead {
                 let mut sum = if a == c { 1.0 } else { 0.0 };
                 for p in c..a {
                     sum -= l[a * n + p] * j0[c * n + p];
@@ -610,6 +628,68 @@ mod tests {
         // KKT: H x + q + A_eqᵀ λ + A_inᵀ μ = 0 with our sign conventions.
         let mu = s.ineq_dual();
         assert!(mu[0] > 0.0 && mu.iter().all(|&m| m >= 0.0));
+    }
+
+    #[test]
+    fn a_trailing_identity_block_gives_what_the_general_factorization_gives() {
+        // H = diag(A, I₃) factorized with its identity tail skipped, against the same QP with
+        // the variables reversed (the identity block leading: the general loops), and against
+        // J Jᵀ = H⁻¹ (J = L⁻ᵀ): the same solution and duals.
+        let (d, t) = (3, 3);
+        let n = d + t;
+        let a = [4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0];
+        let mut h = vec![0.0; n * n];
+        for i in 0..d {
+            for j in 0..d {
+                h[i * n + j] = a[i * d + j];
+            }
+        }
+        for i in d..n {
+            h[i * n + i] = 1.0;
+        }
+        let q = [1.0, -2.0, 0.5, -1.0, 0.3, 2.0];
+        // x0 + x3 ≥ 0.5, x1 − x4 ≤ 0.1, x2 + x5 ≥ −0.2 as C x ≤ d rows.
+        let c = [
+            -1.0, 0.0, 0.0, -1.0, 0.0, 0.0, //
+            0.0, 1.0, 0.0, 0.0, -1.0, 0.0, //
+            0.0, 0.0, -1.0, 0.0, 0.0, -1.0,
+        ];
+        let dv = [-0.5, 0.1, 0.2];
+        let rev = |v: &[f64], cols: usize| -> Vec<f64> {
+            v.chunks(cols).flat_map(|row| row.iter().rev().copied().collect::<Vec<_>>()).collect()
+        };
+        let mut hr = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                hr[i * n + j] = h[(n - 1 - i) * n + (n - 1 - j)];
+            }
+        }
+        let qr: Vec<f64> = q.iter().rev().copied().collect();
+        let cr = rev(&c, n);
+        let dims = QpDims { n, n_eq: 0, n_ineq: 3 };
+        let mut s1 = GoldfarbIdnani::new(dims, QpSettings::default());
+        let mut s2 = GoldfarbIdnani::new(dims, QpSettings::default());
+        let p1 = DenseQp { hessian: &h, linear: &q, eq_matrix: &[], eq_rhs: &[], ineq_matrix: &c, ineq_rhs: &dv };
+        let p2 = DenseQp { hessian: &hr, linear: &qr, eq_matrix: &[], eq_rhs: &[], ineq_matrix: &cr, ineq_rhs: &dv };
+        assert_eq!(s1.solve_problem(&p1), QpStatus::Solved);
+        assert_eq!(s2.solve_problem(&p2), QpStatus::Solved);
+        let (x1, x2) = (s1.solution(), s2.solution());
+        for i in 0..n {
+            assert!((x1[i] - x2[n - 1 - i]).abs() < 1e-12, "{x1:?} vs {x2:?}");
+        }
+        for (m1, m2) in s1.ineq_dual().iter().zip(s2.ineq_dual()) {
+            assert!((m1 - m2).abs() < 1e-12);
+        }
+        assert!(s1.ineq_dual().iter().any(|&m| m > 1e-6), "no active constraint: the test would not see the duals");
+        // J Jᵀ H = I.
+        let j = &s1.j0;
+        for r in 0..n {
+            for col in 0..n {
+                let v: f64 =
+                    (0..n).map(|k| (0..n).map(|m| j[r * n + m] * j[k * n + m]).sum::<f64>() * h[k * n + col]).sum();
+                assert!((v - if r == col { 1.0 } else { 0.0 }).abs() < 1e-12, "({r}, {col}): {v}");
+            }
+        }
     }
 
     #[test]
