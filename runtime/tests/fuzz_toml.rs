@@ -3,7 +3,7 @@
 //! plant perturbations (`PlantPerturbations::from_toml_str` on a file covering every table, and
 //! the `--perturb key=value` overrides through `PlantPerturbations::load`) and the passive
 //! controller's gains (`PassiveSettings::load` on a file holding every field, and `--gain`
-//! overrides). Mutations: numbers replaced by NaN, ±inf, huge, negative, zero or values of the
+//! overrides), and campaign files (`campaign::Campaign::from_toml_str` on the shipped ones). Mutations: numbers replaced by NaN, ±inf, huge, negative, zero or values of the
 //! wrong type, keys replaced, lines deleted, duplicated or moved, unknown keys and tables,
 //! truncations, byte garbage. Properties: no panic, no case slower than the limit, every error
 //! names the file or the override, and what is accepted can be used (a patient's phase, step end
@@ -246,4 +246,39 @@ fn fuzz_passive_gains() {
     let seeds = vec![b"dcm_kp=[2.0, 2.0]\nfeet_kp=300\npd_kp=2500".to_vec(), b"feedforward=false\ndt=0.002".to_vec()];
     run_campaign("passive-gain-overrides", &seeds, 3000, &check_overrides);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn fuzz_campaign_file() {
+    // `exo-run campaign FILE`: the shipped campaigns mutated. What is accepted has a bounded,
+    // finite, increasing grid and at least one controller.
+    use exo_run::campaign::{Campaign as CampaignFile, MAX_RUNS};
+    let origin = Path::new("fuzz/campaign.toml");
+    let seeds: Vec<Vec<u8>> = ["smoke.toml", "figure_4_7.toml", "figure_3_16.toml"]
+        .iter()
+        .map(|f| std::fs::read(root().join("campaigns").join(f)).unwrap())
+        .collect();
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        match CampaignFile::from_toml_str(&String::from_utf8_lossy(b), origin) {
+            Ok(c) => {
+                let n = c.eta_bar.len() * c.delta_tau.len() * c.t_eta.len();
+                if n == 0 || n * (c.controllers.len() + 1) > MAX_RUNS || c.controllers.is_empty() {
+                    return Err(format!("accepted a grid of {n} cells and {} controllers", c.controllers.len()));
+                }
+                for axis in [&c.eta_bar, &c.delta_tau, &c.t_eta] {
+                    if axis.iter().any(|v| !v.is_finite() || *v < 0.0) || axis.windows(2).any(|w| w[1] <= w[0]) {
+                        return Err(format!("accepted the axis {axis:?}"));
+                    }
+                }
+                if !(c.duration.is_finite() && c.duration > 0.0) {
+                    return Err(format!("accepted a duration of {} s", c.duration));
+                }
+                let cell = c.cells()[0];
+                let _ = c.patient(&cell).phase(0.5);
+                Ok(Outcome::Accepted)
+            }
+            Err(e) => fuzz::refused(&e.to_string(), "fuzz/campaign.toml"),
+        }
+    };
+    run_campaign("campaign", &seeds, 3000, &check);
 }
