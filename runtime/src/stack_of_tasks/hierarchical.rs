@@ -73,6 +73,8 @@ pub struct HierarchicalSolver {
     /// Projected row `g N` and Householder vector.
     gproj: Vec<f64>,
     hv: Vec<f64>,
+    /// `Nᵀ`-products of a Householder reflection (`fix_row`).
+    hu: Vec<f64>,
     optimum: Vec<f64>,
     residual: Vec<f64>,
     info: SotInfo,
@@ -116,6 +118,7 @@ impl HierarchicalSolver {
             rel_hi: vec![0.0; rel],
             gproj: vec![0.0; n],
             hv: vec![0.0; n],
+            hu: vec![0.0; n],
             optimum: vec![f64::NAN; dims.max_levels],
             residual: vec![f64::NAN; dims.max_levels],
             info: SotInfo::default(),
@@ -300,14 +303,23 @@ impl HierarchicalSolver {
         let s = if self.hv[0] >= 0.0 { sigma } else { -sigma };
         self.hv[0] += s;
         let vtv = dot(&self.hv[..d], &self.hv[..d]);
-        for l in 0..n {
-            let mut u = 0.0;
-            for j in 0..d {
-                u += self.basis[(r + j) * n + l] * self.hv[j];
+        // u = Nᵀ… by rows of the basis (contiguous), each u_l summed over j in order as a
+        // column walk would; then N ← N − (2 u / vᵀv) vᵀ row by row.
+        let u = &mut self.hu[..n];
+        u.fill(0.0);
+        for j in 0..d {
+            let (row, h) = (&self.basis[(r + j) * n..(r + j + 1) * n], self.hv[j]);
+            for (ul, b) in u.iter_mut().zip(row) {
+                *ul += b * h;
             }
-            let f = 2.0 * u / vtv;
-            for j in 0..d {
-                self.basis[(r + j) * n + l] -= f * self.hv[j];
+        }
+        for ul in u.iter_mut() {
+            *ul = 2.0 * *ul / vtv;
+        }
+        for j in 0..d {
+            let h = self.hv[j];
+            for (b, f) in self.basis[(r + j) * n..(r + j + 1) * n].iter_mut().zip(self.hu.iter()) {
+                *b -= f * h;
             }
         }
         self.rank += 1;
@@ -462,11 +474,20 @@ impl HierarchicalSolver {
         }
         // H = [MᵀM + ρ I, 0; 0, I].
         self.hess.fill(0.0);
+        // MᵀM row by row of M (contiguous): the upper triangle accumulated over i in order,
+        // then mirrored.
+        for i in 0..pk {
+            let m = &self.m_proj[i * n..i * n + d];
+            for a in 0..d {
+                let ma = m[a];
+                for (h, mb) in self.hess[a * nv + a..a * nv + d].iter_mut().zip(&m[a..]) {
+                    *h += ma * mb;
+                }
+            }
+        }
         for a in 0..d {
-            for b in a..d {
-                let v: f64 = (0..pk).map(|i| self.m_proj[i * n + a] * self.m_proj[i * n + b]).sum();
-                self.hess[a * nv + b] = v;
-                self.hess[b * nv + a] = v;
+            for b in a + 1..d {
+                self.hess[b * nv + a] = self.hess[a * nv + b];
             }
         }
         for a in d..nv {
