@@ -524,6 +524,12 @@ fn play_command(
             s.tick_us.p99,
             s.tick_us.max
         );
+        if s.controller == "passive" {
+            println!(
+                "local frame (plan re-anchored on each support footprint): heading drift up to {:.4} rad, footprints up to {:.3} m from the planned ones",
+                s.max_heading_drift_rad, s.max_footprint_drift_m
+            );
+        }
         if let Some(l) = &log {
             println!("wrote {}", l.display());
         }

@@ -13,7 +13,7 @@ use crate::estimator::{Estimator, EstimatorSettings, Footprint};
 use crate::fault_monitor::{FaultMonitor, FaultMonitorSettings, Signal};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
 use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
-use crate::playback::Playback;
+use crate::playback::{LocalFrame, Playback};
 use crate::rehabilitation_controller::{
     DoubleSupport, DoubleSupportRecord, RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord,
     Synchronisation,
@@ -235,13 +235,24 @@ pub struct PlaySummary {
     pub steps: usize,
     /// Base displacement along x [m].
     pub distance_m: f64,
-    /// Largest horizontal distance between the CoM and its reference [m].
+    /// Largest horizontal distance between the CoM and its reference [m]. For the passive
+    /// controller the reference is the plan in its local frame (thesis §2.1.1), re-anchored at
+    /// every new support contact on the simulator's true footprint (see [`play`]): the CoM
+    /// against where the plan puts it relative to the support foot.
     pub max_com_error_m: f64,
     /// When the CoM first strayed more than [`DIVERGENCE_M`] from its reference, if it did: the
     /// walk is no longer the planned one even if the robot is still up.
     pub diverged_at_s: Option<f64>,
-    /// Largest distance of the measured CoP outside the support polygon [m].
+    /// Largest distance of the measured CoP outside the support polygon [m] (for the passive
+    /// controller, the polygon in the local frame of the true footprint, as the CoM reference).
     pub max_cop_excursion_m: f64,
+    /// Passive controller: how far the walk turned and strayed from the plan's straight line,
+    /// which re-anchoring the plan on the footprints does not correct: the largest |yaw| of a
+    /// true support footprint relative to its planned one [rad], and the largest horizontal
+    /// distance between them [m]. 0 for the rehabilitation controller (its plan is not
+    /// re-anchored).
+    pub max_heading_drift_rad: f64,
+    pub max_footprint_drift_m: f64,
     pub tick_us: TickStats,
     /// Why the run stopped early, if it did for another reason than a fall.
     pub stopped: Option<String>,
@@ -372,6 +383,21 @@ fn outside(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
     (0..n).map(|i| to_segment(poly[i], poly[(i + 1) % n])).fold(f64::INFINITY, f64::min)
 }
 
+/// The footprint (x, y, yaw) of the contact point `point` (sole frame) of the sole `sole` at the
+/// configuration `q`: the point's horizontal position and the sole's yaw. Allocates nothing.
+fn contact_footprint(
+    model: &Model,
+    data: &mut exo_model::Data<f64>,
+    q: &[f64],
+    sole: exo_model::FrameId,
+    point: [f64; 3],
+) -> [f64; 3] {
+    exo_model::forward_kinematics(model, data, q);
+    let x = exo_model::frame_placement(model, data, sole);
+    let p = x.act_point(&exo_model::spatial::Vec3(point)).0;
+    [p[0], p[1], x.rot.0[1][0].atan2(x.rot.0[0][0])]
+}
+
 /// Walks `artifact` (for `model`, which it must have been solved for) in
 /// closed loop. `origin` names the artifact in messages.
 pub fn play(
@@ -482,6 +508,8 @@ pub fn play(
         max_com_error_m: 0.0,
         diverged_at_s: None,
         max_cop_excursion_m: 0.0,
+        max_heading_drift_rad: 0.0,
+        max_footprint_drift_m: 0.0,
         tick_us: TickStats::default(),
         stopped: None,
         sot_fallbacks: 0,
@@ -507,6 +535,10 @@ pub fn play(
         per_double_support: Vec::new(),
         tick_times_us: Vec::new(),
     };
+    let soles = feet
+        .iter()
+        .map(|f| model.frame_id(&f.frame).ok_or_else(|| setup(format!("no sole frame `{}`", f.frame))))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut monitor = FaultMonitor::new(
         model,
         feet.len(),
@@ -519,10 +551,7 @@ pub fn play(
         model
             .frame_id(&plant_settings.imu_frame)
             .ok_or_else(|| setup(format!("no IMU frame `{}`", plant_settings.imu_frame)))?,
-        &feet
-            .iter()
-            .map(|f| model.frame_id(&f.frame).ok_or_else(|| setup(format!("no sole frame `{}`", f.frame))))
-            .collect::<Result<Vec<_>, _>>()?,
+        &soles,
     );
     let mut reference_load = vec![0.0; feet.len()];
     let mut hold = pb.reference();
@@ -535,6 +564,24 @@ pub fn play(
     // Per split step, for the view of thesis Fig. 3.19 (with --plots).
     let mut step_series: Vec<StepSeries> = Vec::new();
     let threshold = estimator.settings().contact_threshold;
+    // The local frame of thesis §2.1.1 for the passive controller: at every new support contact
+    // of the estimator (a touch-down; a foot rolling onto its toe or off its heel, §2.2.3) the
+    // plan is moved on the ground so that its footprint of that contact lies on the estimated
+    // one, and the controller tracks the plan relative to the support foot. Each step is then
+    // planned from where the previous one really landed, as the artifact's steps are: a heading
+    // or lateral error left by a step is carried on, never fought against (the absolute plan
+    // made the controller twist the stance foot towards the plan's heading until it spun, and
+    // the estimate, which cannot see a spinning support foot, then parted from the truth:
+    // docs/passive-controller.md, "Long walks"). The run is judged against the same plan
+    // re-anchored on the simulator's true footprint. The rehabilitation controller samples the
+    // plan itself: not re-anchored.
+    let re_anchor = matches!(ctl, Controller::Passive(_));
+    let mut local = LocalFrame::IDENTITY; // plan → the estimator's world, which the controller sees
+    let mut to_judged = LocalFrame::IDENTITY; // the controller's reference → the simulator's world
+    let mut judged = LocalFrame::IDENTITY; // plan → the simulator's world
+    let mut anchored: Option<(usize, [f64; 3])> = None;
+    let mut frame_data = exo_model::Data::<f64>::new(model);
+    let mut judged_polygon: Vec<[f64; 2]> = Vec::with_capacity(polygons.iter().map(Vec::len).max().unwrap_or(0));
     let wall = Instant::now();
     let mut next_progress = 0.0;
     for i in 0..ticks {
@@ -560,10 +607,12 @@ pub fn play(
         }
         // The passive controller plays the walk at the real time; the split-leg controller keeps
         // its own clock (the nominal time its schedule reached), and `r` is its last reference.
+        let mut sampled = false;
         if safe_stop.as_ref().is_some_and(|x| x.holding_from_s.is_some()) {
             r.copy_from(&hold);
         } else if matches!(ctl, Controller::Passive(_)) {
             pb.sample_into(t, &mut r);
+            sampled = true;
         }
         // The support foot of §2.1.1 (the estimator's still contact) is the reference's first
         // contact, unless its force sensors say it is unloaded while another contact of the
@@ -599,6 +648,26 @@ pub fn play(
                 break;
             }
         };
+        // The local frame: re-anchored on a new support contact, then the plan moved into it.
+        if re_anchor && sampled {
+            if anchored != Some((support, point)) {
+                let planned = contact_footprint(model, &mut frame_data, &r.q, soles[support], point);
+                let estimated = [est.anchor.position[0], est.anchor.position[1], est.anchor.yaw];
+                let truth = contact_footprint(model, &mut frame_data, plant.q(), soles[support], point);
+                if let (Some(l), Some(j)) =
+                    (LocalFrame::between(planned, estimated), LocalFrame::between(planned, truth))
+                {
+                    local = l;
+                    judged = j;
+                    to_judged = j.after(&l.inverse());
+                    s.max_heading_drift_rad = s.max_heading_drift_rad.max(j.yaw.abs());
+                    let drift = ((truth[0] - planned[0]).powi(2) + (truth[1] - planned[1]).powi(2)).sqrt();
+                    s.max_footprint_drift_m = s.max_footprint_drift_m.max(drift);
+                }
+                anchored = Some((support, point));
+            }
+            r.move_by(&local);
+        }
         // Without trustworthy foot force sensors the measured CoP is the reference's: the DCM
         // and admittance feedback (2.18)–(2.19) then act on the DCM error alone.
         let cop = if flags.cop_unreliable() { r.cop } else { est.cop.map_or(r.cop, |c| [c[0], c[1]]) };
@@ -677,12 +746,15 @@ pub fn play(
         let tau = out.tau.clone();
         // Judge on the ground truth.
         let c = plant.com();
-        let com_error = ((c[0] - r.com[0]).powi(2) + (c[1] - r.com[1]).powi(2)).sqrt();
+        let judged_com = to_judged.point([r.com[0], r.com[1]]);
+        let com_error = ((c[0] - judged_com[0]).powi(2) + (c[1] - judged_com[1]).powi(2)).sqrt();
         s.max_com_error_m = s.max_com_error_m.max(com_error);
         if com_error > DIVERGENCE_M && s.diverged_at_s.is_none() {
             s.diverged_at_s = Some(t);
         }
-        let excursion = plant.ground_truth_cop(1.0).map_or(0.0, |p| outside(&polygons[r.segment], p));
+        judged_polygon.clear();
+        judged_polygon.extend(polygons[r.segment].iter().map(|&p| judged.point(p)));
+        let excursion = plant.ground_truth_cop(1.0).map_or(0.0, |p| outside(&judged_polygon, p));
         s.max_cop_excursion_m = s.max_cop_excursion_m.max(excursion);
         let split_step = schedule.filter(|st: &ScheduleState| st.split).map(|st| st.step);
         if let (Some(k), Some(_)) = (split_step, &settings.plots) {

@@ -109,6 +109,117 @@ impl Reference {
     }
 }
 
+/// A rigid motion of the ground plane: a rotation by `yaw` about the vertical through the world
+/// origin, then the horizontal `translation`. It places the walk's *local frame* (thesis §2.1.1:
+/// "lying on the ground, under one of the exoskeleton feet", "updated during the walk") in the
+/// world: [`LocalFrame::between`] the planned footprint of the support foot and the actual one,
+/// it is the motion that puts the plan on the ground where the robot's support foot is, and
+/// [`Reference::move_by`] moves a reference of the plan with it.
+///
+/// Heights, roll, pitch and every joint are unchanged by it: the ground stays the ground.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocalFrame {
+    /// Rotation about the vertical [rad], in (−π, π].
+    pub yaw: f64,
+    /// Horizontal translation, after the rotation [m].
+    pub translation: [f64; 2],
+}
+
+impl Default for LocalFrame {
+    fn default() -> LocalFrame {
+        LocalFrame::IDENTITY
+    }
+}
+
+impl LocalFrame {
+    /// The plan where it was solved: the world frame.
+    pub const IDENTITY: LocalFrame = LocalFrame { yaw: 0.0, translation: [0.0, 0.0] };
+
+    /// The motion that takes the footprint `planned` (x, y, yaw: a contact point of the plan on
+    /// the ground and its sole's yaw) onto `actual`: `between(a, b).footprint(a) = b`. `None`
+    /// when an input is not finite.
+    pub fn between(planned: [f64; 3], actual: [f64; 3]) -> Option<LocalFrame> {
+        if !planned.iter().chain(&actual).all(|x| x.is_finite()) {
+            return None;
+        }
+        let yaw = wrap_angle(actual[2] - planned[2]);
+        let (s, c) = yaw.sin_cos();
+        let translation =
+            [actual[0] - (c * planned[0] - s * planned[1]), actual[1] - (s * planned[0] + c * planned[1])];
+        Some(LocalFrame { yaw, translation })
+    }
+
+    /// A horizontal vector (velocity, acceleration) rotated by the motion.
+    pub fn vector(&self, v: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+    }
+
+    /// A point of the ground plane (or the horizontal part of any point) moved.
+    pub fn point(&self, p: [f64; 2]) -> [f64; 2] {
+        let v = self.vector(p);
+        [v[0] + self.translation[0], v[1] + self.translation[1]]
+    }
+
+    /// A footprint (x, y, yaw) moved.
+    pub fn footprint(&self, f: [f64; 3]) -> [f64; 3] {
+        let [x, y] = self.point([f[0], f[1]]);
+        [x, y, wrap_angle(f[2] + self.yaw)]
+    }
+
+    /// The inverse motion: `f.inverse().point(f.point(p)) = p`.
+    pub fn inverse(&self) -> LocalFrame {
+        let back = LocalFrame { yaw: -self.yaw, translation: [0.0, 0.0] };
+        let t = back.vector(self.translation);
+        LocalFrame { yaw: -self.yaw, translation: [-t[0], -t[1]] }
+    }
+
+    /// `self ∘ inner`: first `inner`, then `self`.
+    pub fn after(&self, inner: &LocalFrame) -> LocalFrame {
+        let t = self.point(inner.translation);
+        LocalFrame { yaw: wrap_angle(self.yaw + inner.yaw), translation: t }
+    }
+}
+
+/// `a` in (−π, π].
+fn wrap_angle(a: f64) -> f64 {
+    let w = a - std::f64::consts::TAU * (a / std::f64::consts::TAU).round();
+    if w <= -std::f64::consts::PI { w + std::f64::consts::TAU } else { w }
+}
+
+impl Reference {
+    /// Moves the reference by the rigid motion `frame` of the ground plane (a reference of the
+    /// plan re-anchored in the local frame `frame` places, thesis §2.1.1): the base position,
+    /// CoM, CoP and DCM as points; the base's linear velocity and acceleration and the CoM's as
+    /// vectors; the base yaw turned by `frame.yaw`. With the base orientation as roll, pitch,
+    /// yaw (docs/model.md), a rotation about the vertical changes only the yaw, and neither the
+    /// roll, pitch and yaw rates nor the joints, torques and contacts. Allocates nothing.
+    pub fn move_by(&mut self, frame: &LocalFrame) {
+        if *frame == LocalFrame::IDENTITY {
+            return;
+        }
+        let point = |p: &mut [f64]| {
+            let m = frame.point([p[0], p[1]]);
+            p[..2].copy_from_slice(&m);
+        };
+        let vector = |v: &mut [f64]| {
+            let m = frame.vector([v[0], v[1]]);
+            v[..2].copy_from_slice(&m);
+        };
+        if self.q.len() >= 6 && self.v.len() >= 3 && self.a.len() >= 3 {
+            point(&mut self.q);
+            self.q[5] += frame.yaw;
+            vector(&mut self.v);
+            vector(&mut self.a);
+        }
+        point(&mut self.com);
+        vector(&mut self.com_vel);
+        vector(&mut self.com_acc);
+        point(&mut self.cop);
+        point(&mut self.dcm);
+    }
+}
+
 /// The walk: segments and the artifact they play.
 #[derive(Clone, Debug)]
 pub struct Playback {

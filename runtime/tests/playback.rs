@@ -342,3 +342,96 @@ fn the_footrolling_walk_loops_cd_and_cs_and_its_feet_roll_on_their_edges() {
     let art_end = art.knots.last().unwrap().q[0];
     assert!((r.q[0] - (art_end + 6.0 * pb.step())).abs() < 1e-9, "end x {}", r.q[0]);
 }
+
+/// The local frame of thesis §2.1.1 (`LocalFrame`, `Reference::move_by`): a reference of the
+/// plan moved by a rigid motion of the ground is the plan moved rigidly. At instants of both
+/// gaits, forward kinematics of the moved (q, v, a) puts both soles, their velocities and
+/// accelerations, the CoM and its velocity where the motion puts those of the plan, and the
+/// moved CoM, CoP and DCM fields are those points moved: the base yaw shifted and the base's
+/// roll, pitch and yaw rates kept is the whole rotation. `between` takes a footprint onto
+/// another, and `inverse` and `after` compose to the identity.
+#[test]
+fn a_reference_moved_into_a_local_frame_is_the_plan_moved_rigidly() {
+    use exo_model::{
+        ReferenceFrame, center_of_mass, center_of_mass_velocity, forward_kinematics_acceleration,
+        frame_classical_acceleration, frame_velocity,
+    };
+    use exo_run::playback::LocalFrame;
+    let frame = LocalFrame::between([0.3, -0.12, 0.01], [12.5, 3.25, 0.71]).unwrap();
+    let moved = frame.footprint([0.3, -0.12, 0.01]);
+    for (a, b) in moved.iter().zip([12.5, 3.25, 0.71]) {
+        assert!((a - b).abs() < 1e-12, "between: {moved:?}");
+    }
+    let id = frame.inverse().after(&frame);
+    assert!(id.yaw.abs() < 1e-15 && id.translation.iter().all(|x| x.abs() < 1e-12), "{id:?}");
+    let back = frame.after(&frame.inverse()).point([4.0, -2.0]);
+    assert!((back[0] - 4.0).abs() < 1e-12 && (back[1] + 2.0).abs() < 1e-12);
+    assert_eq!(LocalFrame::between([f64::NAN, 0.0, 0.0], [0.0; 3]), None);
+    // A turn past ±π is wrapped.
+    assert!(
+        (LocalFrame::between([0.0, 0.0, 3.0], [0.0, 0.0, -3.0]).unwrap().yaw - (2.0 * std::f64::consts::PI - 6.0))
+            .abs()
+            < 1e-12
+    );
+
+    for (art, model, what) in
+        [(flatfoot(), "flatfoot.bin"), (common::footrolling(), "footrolling.bin")].map(|((a, m), w)| (a, m, w))
+    {
+        let pb = Playback::new(art, 10.0, what).unwrap();
+        let soles: Vec<_> = pb.artifact().contact_frames.iter().map(|f| model.frame_id(f).unwrap()).collect();
+        let (mut plan, mut moved) = (pb.reference(), pb.reference());
+        let (mut dp, mut dm) = (Data::new(&model), Data::new(&model));
+        for i in 0..40 {
+            let t = pb.duration() * (i as f64 + 0.5) / 40.0;
+            pb.sample_into(t, &mut plan);
+            pb.sample_into(t, &mut moved);
+            moved.move_by(&frame);
+            let before = allocations();
+            moved.move_by(&LocalFrame::IDENTITY);
+            assert_eq!(allocations(), before);
+            forward_kinematics_acceleration(&model, &mut dp, &plan.q, &plan.v, &plan.a);
+            forward_kinematics_acceleration(&model, &mut dm, &moved.q, &moved.v, &moved.a);
+            let close = |a: [f64; 2], b: [f64; 2], tol: f64, x: &str| {
+                let e = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+                assert!(e < tol, "{what} t = {t:.3}: {x}: {a:?} against {b:?}");
+            };
+            for &s in &soles {
+                let (xp, xm) = (frame_placement(&model, &dp, s), frame_placement(&model, &dm, s));
+                let yaw = |x: &exo_model::spatial::Transform<f64>| x.rot.0[1][0].atan2(x.rot.0[0][0]);
+                let f = frame.footprint([xp.trans.0[0], xp.trans.0[1], yaw(&xp)]);
+                close([f[0], f[1]], [xm.trans.0[0], xm.trans.0[1]], 1e-9, "sole position");
+                assert!((xp.trans.0[2] - xm.trans.0[2]).abs() < 1e-12, "{what}: sole height");
+                assert!((f[2] - yaw(&xm)).abs() < 1e-9, "{what} t = {t:.3}: sole yaw {} against {}", f[2], yaw(&xm));
+                let (rp, rm) = (xp.rot.to_rpy(), xm.rot.to_rpy());
+                assert!((rp[0] - rm[0]).abs() < 1e-9 && (rp[1] - rm[1]).abs() < 1e-9, "{what}: sole roll, pitch");
+                let lwa = ReferenceFrame::LocalWorldAligned;
+                let pairs = [
+                    (frame_velocity(&model, &dp, s, lwa), frame_velocity(&model, &dm, s, lwa), "velocity"),
+                    (
+                        frame_classical_acceleration(&model, &dp, s, lwa),
+                        frame_classical_acceleration(&model, &dm, s, lwa),
+                        "acceleration",
+                    ),
+                ];
+                for (mp, mm, name) in pairs {
+                    for (p, m) in [(mp.lin.0, mm.lin.0), (mp.ang.0, mm.ang.0)] {
+                        close(frame.vector([p[0], p[1]]), [m[0], m[1]], 1e-8, name);
+                        assert!((p[2] - m[2]).abs() < 1e-8, "{what} t = {t:.3}: sole {name} z");
+                    }
+                }
+            }
+            let (cp, cm) = (center_of_mass(&model, &mut dp).0, center_of_mass(&model, &mut dm).0);
+            close(frame.point([cp[0], cp[1]]), [cm[0], cm[1]], 1e-9, "CoM by kinematics");
+            close(frame.point([plan.com[0], plan.com[1]]), [moved.com[0], moved.com[1]], 1e-12, "CoM field");
+            let (vp, vm) = (center_of_mass_velocity(&model, &mut dp).0, center_of_mass_velocity(&model, &mut dm).0);
+            close(frame.vector([vp[0], vp[1]]), [vm[0], vm[1]], 1e-8, "CoM velocity by kinematics");
+            close(frame.vector([plan.com_vel[0], plan.com_vel[1]]), [moved.com_vel[0], moved.com_vel[1]], 1e-12, "ċ");
+            close(frame.vector([plan.com_acc[0], plan.com_acc[1]]), [moved.com_acc[0], moved.com_acc[1]], 1e-12, "c̈");
+            close(frame.point(plan.cop), moved.cop, 1e-12, "CoP");
+            close(frame.point(plan.dcm), moved.dcm, 1e-12, "DCM");
+            assert_eq!(plan.q[6..], moved.q[6..], "{what}: joints");
+            assert_eq!(plan.tau, moved.tau);
+            assert_eq!(plan.contacts, moved.contacts);
+        }
+    }
+}
