@@ -513,3 +513,54 @@ fn the_pd_velocity_filter_is_the_sampled_first_order_low_pass() {
         }
     }
 }
+
+/// Why the plan can be re-anchored on the support footprint (`exo-run play`, the local frame of
+/// thesis §2.1.1): SoT₁ and every law of the passive controller are invariant under a rigid
+/// motion of the ground plane applied to both the reference and the measured state. Over 300
+/// ticks of both gaits (single and double supports, feet on their edges), from a state displaced
+/// from the reference (base moved, turned and pushed, joints off, the CoP off), the controller fed
+/// the plan and the state moved by 0.7 rad and several metres returns the same joint targets and
+/// torques as the one fed them where they were planned. So a plan moved onto where the support
+/// foot is makes the controller act on the state relative to that foot, and nothing else.
+#[test]
+fn the_controller_is_invariant_under_a_rigid_motion_of_the_ground() {
+    use exo_run::playback::LocalFrame;
+    let frame = LocalFrame { yaw: 0.7, translation: [-3.2, 5.5] };
+    for ((art, model), what) in [(flatfoot(), "flatfoot.bin"), (common::footrolling(), "footrolling.bin")] {
+        let pb = Playback::new(art, 10.0, what).unwrap();
+        let (mut plain, mut turned) = (controller(&model), controller(&model));
+        let (mut r, mut moved) = (pb.reference(), pb.reference());
+        let mut worst: f64 = 0.0;
+        for i in 0..300 {
+            let t = 1.2 + i as f64 * 0.02;
+            pb.sample_into(t, &mut r);
+            pb.sample_into(t, &mut moved);
+            moved.move_by(&frame);
+            let s = (0.7 * t).sin();
+            let (mut q, mut v) = (r.q.clone(), r.v.clone());
+            q[0] += 0.01 * s;
+            q[1] -= 0.008;
+            q[5] += 0.02 * s;
+            v[1] += 0.05;
+            v[5] -= 0.03;
+            for (k, x) in q.iter_mut().enumerate().skip(6) {
+                *x += 0.004 * ((k as f64) + t).cos();
+            }
+            let cop = [r.cop[0] + 0.01, r.cop[1] - 0.02 * s];
+            let (mut qm, mut vm) = (q.clone(), v.clone());
+            let p = frame.point([q[0], q[1]]);
+            qm[..2].copy_from_slice(&p);
+            qm[5] += frame.yaw;
+            let w = frame.vector([v[0], v[1]]);
+            vm[..2].copy_from_slice(&w);
+            let a = plain.tick(&r, &Measured { q: &q, v: &v, cop }).unwrap();
+            let b = turned.tick(&moved, &Measured { q: &qm, v: &vm, cop: frame.point(cop) }).unwrap();
+            for (x, y) in a.tau.iter().zip(&b.tau).chain(a.q_target.iter().zip(&b.q_target)) {
+                assert!((x - y).abs() < 1e-6 * (1.0 + x.abs()), "{what} t = {t:.2}: {x} against {y}");
+                worst = worst.max((x - y).abs());
+            }
+            assert!(a.fallback == b.fallback && a.relaxed_bounds == b.relaxed_bounds);
+        }
+        eprintln!("{what}: largest difference of a torque or target {worst:.2e}");
+    }
+}
