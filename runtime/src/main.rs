@@ -526,8 +526,8 @@ fn play_command(
         );
         if s.controller == "passive" {
             println!(
-                "local frame (plan re-anchored on each support footprint): heading drift up to {:.4} rad, footprints up to {:.3} m from the planned ones",
-                s.max_heading_drift_rad, s.max_footprint_drift_m
+                "local frame (plan re-anchored on each support footprint): heading drift up to {:.4} rad, footprints up to {:.3} m from the planned ones; estimated heading up to {:.4} rad from the true one",
+                s.max_heading_drift_rad, s.max_footprint_drift_m, s.max_estimate_heading_error_rad
             );
         }
         if let Some(l) = &log {

@@ -253,6 +253,11 @@ pub struct PlaySummary {
     /// re-anchored).
     pub max_heading_drift_rad: f64,
     pub max_footprint_drift_m: f64,
+    /// Passive controller: the largest |yaw| between the estimator's footprint of a new support
+    /// contact and the simulator's true one [rad]: how far the estimator's heading
+    /// (`YawSource::SupportFoot`, integrated from footprint to footprint) drifted from the truth.
+    /// The controller sees only the estimate; 0 for the rehabilitation controller.
+    pub max_estimate_heading_error_rad: f64,
     pub tick_us: TickStats,
     /// Why the run stopped early, if it did for another reason than a fall.
     pub stopped: Option<String>,
@@ -510,6 +515,7 @@ pub fn play(
         max_cop_excursion_m: 0.0,
         max_heading_drift_rad: 0.0,
         max_footprint_drift_m: 0.0,
+        max_estimate_heading_error_rad: 0.0,
         tick_us: TickStats::default(),
         stopped: None,
         sot_fallbacks: 0,
@@ -663,6 +669,10 @@ pub fn play(
                     s.max_heading_drift_rad = s.max_heading_drift_rad.max(j.yaw.abs());
                     let drift = ((truth[0] - planned[0]).powi(2) + (truth[1] - planned[1]).powi(2)).sqrt();
                     s.max_footprint_drift_m = s.max_footprint_drift_m.max(drift);
+                    let estimate_error = j.yaw - l.yaw;
+                    let estimate_error =
+                        estimate_error - std::f64::consts::TAU * (estimate_error / std::f64::consts::TAU).round();
+                    s.max_estimate_heading_error_rad = s.max_estimate_heading_error_rad.max(estimate_error.abs());
                 }
                 anchored = Some((support, point));
             }
