@@ -574,11 +574,11 @@ pub fn play(
     // of the estimator (a touch-down; a foot rolling onto its toe or off its heel, §2.2.3) the
     // plan is moved on the ground so that its footprint of that contact lies on the estimated
     // one, and the controller tracks the plan relative to the support foot. Each step is then
-    // planned from where the previous one really landed, as the artifact's steps are: a heading
-    // or lateral error left by a step is carried on, never fought against (the absolute plan
-    // made the controller twist the stance foot towards the plan's heading until it spun, and
-    // the estimate, which cannot see a spinning support foot, then parted from the truth:
-    // docs/passive-controller.md, "Long walks"). The run is judged against the same plan
+    // planned from where the previous one landed (as the estimator has it), as the artifact's
+    // steps are: a heading or lateral error left by a step is carried on, not fought against
+    // (with the absolute plan the feet tasks pulled the stance foot towards its planned pose,
+    // the support foot's yaw estimate parted from the truth and the flat-foot walk fell at
+    // 180 s: docs/passive-controller.md, "Long walks"). The run is judged against the same plan
     // re-anchored on the simulator's true footprint. The rehabilitation controller samples the
     // plan itself: not re-anchored.
     let re_anchor = matches!(ctl, Controller::Passive(_));
