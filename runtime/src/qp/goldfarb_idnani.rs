@@ -221,7 +221,9 @@ impl GoldfarbIdnani {
         ineq_matrix: &[f64],
         ineq_rhs: &[f64],
     ) -> QpStatus {
-        let QpDims { n, n_eq: p, n_ineq: m } = self.dims;
+        // Up to `n_ineq` inequality rows: the caller passes those it has.
+        let QpDims { n, n_eq: p, n_ineq: cap } = self.dims;
+        let m = ineq_rhs.len();
         self.info = QpInfo::default();
         if !self.factorized {
             return QpStatus::NotFactorized;
@@ -230,8 +232,8 @@ impl GoldfarbIdnani {
         if linear.len() != n
             || eq_matrix.len() != p * n
             || eq_rhs.len() != p
+            || m > cap
             || ineq_matrix.len() != m * n
-            || ineq_rhs.len() != m
             || !finite(linear)
             || !finite(eq_matrix)
             || !finite(eq_rhs)
@@ -418,7 +420,8 @@ impl GoldfarbIdnani {
         ineq_rhs: &[f64],
         iterations: usize,
     ) -> QpStatus {
-        let QpDims { n, n_eq: p, n_ineq: m } = self.dims;
+        let QpDims { n, n_eq: p, .. } = self.dims;
+        let m = ineq_rhs.len();
         for k in 0..iq {
             let row = self.active[k];
             if row < p {

@@ -73,6 +73,8 @@ pub struct HierarchicalSolver {
     /// Projected row `g N` and Householder vector.
     gproj: Vec<f64>,
     hv: Vec<f64>,
+    /// Rows of `ain`/`bin` written by the last `build_constraints`.
+    rows: usize,
     /// `Nᵀ`-products of a Householder reflection (`fix_row`).
     hu: Vec<f64>,
     optimum: Vec<f64>,
@@ -119,6 +121,7 @@ impl HierarchicalSolver {
             gproj: vec![0.0; n],
             hv: vec![0.0; n],
             hu: vec![0.0; n],
+            rows: 0,
             optimum: vec![f64::NAN; dims.max_levels],
             residual: vec![f64::NAN; dims.max_levels],
             info: SotInfo::default(),
@@ -370,9 +373,7 @@ impl HierarchicalSolver {
                 cnt = self.push_rows(cnt, d, gx, level.ineq_lower[i], level.ineq_upper[i], Some(n + i), None);
             }
         }
-        let nv = self.nv;
-        self.ain[cnt * nv..].fill(0.0);
-        self.bin[cnt..].fill(1.0);
+        self.rows = cnt;
     }
 
     /// `gproj = g N`; returns `g x̄`.
@@ -424,7 +425,8 @@ impl HierarchicalSolver {
 
     /// Runs one GI solve, accumulating statistics.
     fn run_qp(&mut self) -> QpStatus {
-        let st = self.gi.solve(&self.lin, &[], &[], &self.ain, &self.bin);
+        let rows = self.rows;
+        let st = self.gi.solve(&self.lin, &[], &[], &self.ain[..rows * self.nv], &self.bin[..rows]);
         if st != QpStatus::Solved {
             self.info.last_qp_failure = st;
         }
