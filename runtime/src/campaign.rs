@@ -701,21 +701,10 @@ fn read_rows(path: &Path) -> Result<Vec<RunRow>, CampaignError> {
     Ok(rows)
 }
 
-/// Writes `text` to `path` atomically (a temporary file in the same directory, then a rename).
+/// Writes `text` to `path` atomically (`exo_model::artifact::write_atomic`: a temporary file in
+/// the same directory, fsync, rename).
 pub fn write_atomic(path: &Path, text: &[u8]) -> Result<(), CampaignError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(text)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(|e| file_error(path, format!("cannot write: {e}")))
+    exo_model::artifact::write_atomic(path, text).map_err(|(step, e)| file_error(path, format!("cannot {step}: {e}")))
 }
 
 fn sorted_rows_text(rows: &[RunRow]) -> Result<String, CampaignError> {

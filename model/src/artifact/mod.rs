@@ -614,8 +614,10 @@ fn check_polygon(p: &[[f64; 2]]) -> Result<(), String> {
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
-/// Temp file in the target's directory, fsync, rename, fsync the directory.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), (&'static str, std::io::Error)> {
+/// Temp file in the target's directory, fsync, rename, fsync the directory; on error the step
+/// that failed and its I/O error, and the target untouched. Also the campaign outputs' writer
+/// (`exo-run campaign`).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), (&'static str, std::io::Error)> {
     let file_name = path
         .file_name()
         .ok_or(("write", std::io::Error::new(std::io::ErrorKind::InvalidInput, "the path names no file")))?;
