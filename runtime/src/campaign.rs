@@ -683,22 +683,27 @@ pub struct Progress {
 }
 
 fn read_rows(path: &Path) -> Result<Vec<RunRow>, CampaignError> {
+    read_rows_and_tail(path).map(|(rows, _)| rows)
+}
+
+/// The complete rows of `path`, and whether a partial last line (a run the campaign was killed
+/// while writing) follows them.
+fn read_rows_and_tail(path: &Path) -> Result<(Vec<RunRow>, bool), CampaignError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), false)),
         Err(e) => return Err(file_error(path, format!("cannot read: {e}"))),
     };
     let mut rows = Vec::new();
     for (i, line) in text.split_inclusive('\n').enumerate() {
-        // A last line without its newline is a run the campaign was killed while writing.
         if !line.ends_with('\n') {
-            break;
+            return Ok((rows, true));
         }
         let row: RunRow =
             serde_json::from_str(line.trim_end()).map_err(|e| file_error(path, format!("line {}: {e}", i + 1)))?;
         rows.push(row);
     }
-    Ok(rows)
+    Ok((rows, false))
 }
 
 /// Writes `text` to `path` atomically (`exo_model::artifact::write_atomic`: a temporary file in
@@ -814,12 +819,9 @@ pub fn run_campaign(
     } else {
         write_json(&manifest_path, manifest)?;
     }
-    let mut rows = read_rows(&runs_path)?;
+    let (mut rows, partial) = read_rows_and_tail(&runs_path)?;
     // Drop a partial last line (a kill mid-write) before appending.
-    let valid: usize = rows.iter().map(|r| serde_json::to_string(r).map_or(0, |s| s.len() + 1)).sum();
-    if let Ok(meta) = std::fs::metadata(&runs_path)
-        && meta.len() as usize != valid
-    {
+    if partial {
         write_atomic(&runs_path, sorted_rows_text(&rows)?.as_bytes())?;
     }
     let mut done = vec![false; manifest.runs];

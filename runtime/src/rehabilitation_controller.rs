@@ -1298,7 +1298,11 @@ impl RehabilitationController {
                     }
                     let planner = &mut op.planners[i];
                     let residual: &[[f64; 2]] = if op.full_body_cop { &op.residual } else { &[] };
-                    let _ = planner.set_cop_residual(residual);
+                    // A residual the planner refuses (a non-finite sample) leaves none, not the
+                    // previous step's: the thesis' LIP CoP for this step.
+                    if planner.set_cop_residual(residual).is_err() {
+                        let _ = planner.set_cop_residual(&[]);
+                    }
                     let r1 = planner.restart(NominalStep { initial: measured, ..step });
                     let r2 = if r1.is_err() { planner.restart(step) } else { Ok(()) };
                     if r1.is_ok() || r2.is_ok() {
