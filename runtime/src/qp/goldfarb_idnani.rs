@@ -19,6 +19,9 @@ pub struct GoldfarbIdnani {
     dims: QpDims,
     settings: QpSettings,
     factorized: bool,
+    /// Variables of the factorized problem (`≤ dims.n`): every buffer is used
+    /// with this size and row stride.
+    n_cur: usize,
     /// Cholesky factor `L` (row-major lower triangle), then unused.
     chol: Vec<f64>,
     /// `J = L⁻ᵀ` at factorization, kept pristine for the next solve.
@@ -61,6 +64,7 @@ impl GoldfarbIdnani {
             dims,
             settings,
             factorized: false,
+            n_cur: n,
             chol: vec![0.0; n * n],
             j0: vec![0.0; n * n],
             j: vec![0.0; n * n],
@@ -99,9 +103,10 @@ impl GoldfarbIdnani {
         self.settings = settings;
     }
 
-    /// Primal solution of the last successful solve.
+    /// Primal solution of the last successful solve (as many entries as the
+    /// factorized Hessian has rows).
     pub fn solution(&self) -> &[f64] {
-        &self.x
+        &self.x[..self.n_cur]
     }
 
     /// Multipliers of the inequality rows (`≥ 0`) of the last solve.
@@ -119,15 +124,17 @@ impl GoldfarbIdnani {
         &self.info
     }
 
-    /// Factorizes `H` (`n × n`, row-major, symmetric positive definite) and
-    /// caches `J = L⁻ᵀ`, so that several solves with the same Hessian skip it.
-    /// Allocation-free.
+    /// Factorizes `H` (`k × k`, row-major, symmetric positive definite, any
+    /// `k ≤ dims.n`: the problem then has `k` variables, and the solves that
+    /// follow take vectors and rows of length `k`) and caches `J = L⁻ᵀ`, so
+    /// that several solves with the same Hessian skip it. Allocation-free.
     pub fn factorize(&mut self, hessian: &[f64]) -> QpStatus {
-        let n = self.dims.n;
         self.factorized = false;
-        if hessian.len() != n * n || hessian.iter().any(|v| !v.is_finite()) {
+        let n = hessian.len().isqrt();
+        if n * n != hessian.len() || n > self.dims.n || hessian.iter().any(|v| !v.is_finite()) {
             return QpStatus::InvalidInput;
         }
+        self.n_cur = n;
         // A trailing identity block (H = diag(H₁, I), as the slack variables of the Stack of
         // Tasks' levels): its rows of L and of J = L⁻ᵀ are those of I, exactly what the general
         // loops would compute from its zeros, so only the leading block is factorized.
@@ -141,7 +148,7 @@ impl GoldfarbIdnani {
             lead -= 1;
         }
         // Cholesky H = L Lᵀ, L lower, row-major.
-        let l = &mut self.chol;
+        let l = &mut self.chol[..n * n];
         l.fill(0.0);
         let mut max_diag: f64 = 0.0;
         for i in 0..n {
@@ -168,7 +175,7 @@ impl GoldfarbIdnani {
         }
         // J = L⁻ᵀ: column c of L⁻ᵀ is row c of L⁻¹. Solve L y = e_c for each c,
         // y is column c of L⁻¹ i.e. J[c][*] = y (J = (L⁻¹)ᵀ ⇒ J[a][c] = L⁻¹[c][a]).
-        let j0 = &mut self.j0;
+        let j0 = &mut self.j0[..n * n];
         j0.fill(0.0);
         for c in lead..n {
             j0[c * n + c] = 1.0;
@@ -222,7 +229,7 @@ impl GoldfarbIdnani {
         ineq_rhs: &[f64],
     ) -> QpStatus {
         // Up to `n_ineq` inequality rows: the caller passes those it has.
-        let QpDims { n, n_eq: p, n_ineq: cap } = self.dims;
+        let (n, QpDims { n_eq: p, n_ineq: cap, .. }) = (self.n_cur, self.dims);
         let m = ineq_rhs.len();
         self.info = QpInfo::default();
         if !self.factorized {
@@ -245,8 +252,8 @@ impl GoldfarbIdnani {
         let tol = self.settings.feasibility_tol;
         let deg2 = self.settings.degeneracy_tol * self.settings.degeneracy_tol;
         let max_iter = self.settings.max_iter;
-        self.j.copy_from_slice(&self.j0);
-        self.r_mat.fill(0.0);
+        self.j[..n * n].copy_from_slice(&self.j0[..n * n]);
+        self.r_mat[..n * n].fill(0.0);
         self.u.fill(0.0);
         self.eq_dual.fill(0.0);
         self.ineq_dual.fill(0.0);
@@ -265,16 +272,16 @@ impl GoldfarbIdnani {
         // Equalities.
         for k in 0..p {
             let row = &eq_matrix[k * n..(k + 1) * n];
-            self.np.copy_from_slice(row);
+            self.np[..n].copy_from_slice(row);
             self.compute_d();
             self.update_z(iq);
             self.update_r(iq);
-            let zn: f64 = dot(&self.z, &self.np);
-            let dd: f64 = dot(&self.d, &self.d);
+            let zn: f64 = dot(&self.z[..n], &self.np[..n]);
+            let dd: f64 = dot(&self.d[..n], &self.d[..n]);
             if zn.is_nan() || zn <= deg2 * dd {
                 return QpStatus::DependentEqualities;
             }
-            let t2 = -(dot(&self.np, &self.x) - eq_rhs[k]) / zn;
+            let t2 = -(dot(&self.np[..n], &self.x[..n]) - eq_rhs[k]) / zn;
             for a in 0..n {
                 self.x[a] += t2 * self.z[a];
             }
@@ -311,7 +318,7 @@ impl GoldfarbIdnani {
             }
             self.u_old[..iq].copy_from_slice(&self.u[..iq]);
             self.active_old[..iq].copy_from_slice(&self.active[..iq]);
-            self.x_old.copy_from_slice(&self.x);
+            self.x_old[..n].copy_from_slice(&self.x[..n]);
 
             // Choose the most violated addable row.
             'select: loop {
@@ -355,8 +362,8 @@ impl GoldfarbIdnani {
                         }
                     }
                     // Full (primal) step length.
-                    let zn = dot(&self.z, &self.np);
-                    let dd = dot(&self.d, &self.d);
+                    let zn = dot(&self.z[..n], &self.np[..n]);
+                    let dd = dot(&self.d[..n], &self.d[..n]);
                     let t2 = if zn > deg2 * dd { (-self.s[ip] / zn).max(0.0) } else { f64::INFINITY };
                     let t = t1.min(t2);
                     if !t.is_finite() {
@@ -396,7 +403,7 @@ impl GoldfarbIdnani {
                                     self.addable[self.active[k] - p] = false;
                                 }
                             }
-                            self.x.copy_from_slice(&self.x_old);
+                            self.x[..n].copy_from_slice(&self.x_old[..n]);
                             continue 'select;
                         }
                         self.addable[ip] = false;
@@ -420,7 +427,7 @@ impl GoldfarbIdnani {
         ineq_rhs: &[f64],
         iterations: usize,
     ) -> QpStatus {
-        let QpDims { n, n_eq: p, .. } = self.dims;
+        let (n, p) = (self.n_cur, self.dims.n_eq);
         let m = ineq_rhs.len();
         for k in 0..iq {
             let row = self.active[k];
@@ -448,7 +455,7 @@ impl GoldfarbIdnani {
             status,
             iterations,
             active_set_size: iq,
-            objective: 0.5 * quad + dot(linear, &self.x),
+            objective: 0.5 * quad + dot(linear, &self.x[..n]),
             max_violation,
         };
         status
@@ -456,7 +463,7 @@ impl GoldfarbIdnani {
 
     /// `d = Jᵀ n⁺`.
     fn compute_d(&mut self) {
-        let n = self.dims.n;
+        let n = self.n_cur;
         for a in 0..n {
             let mut sum = 0.0;
             for b in 0..n {
@@ -468,7 +475,7 @@ impl GoldfarbIdnani {
 
     /// `z = J₂ d₂` (columns `iq..n` of `J`).
     fn update_z(&mut self, iq: usize) {
-        let n = self.dims.n;
+        let n = self.n_cur;
         for a in 0..n {
             let mut sum = 0.0;
             for b in iq..n {
@@ -480,7 +487,7 @@ impl GoldfarbIdnani {
 
     /// `r = R⁻¹ d₁` (back substitution on the leading `iq × iq` block).
     fn update_r(&mut self, iq: usize) {
-        let n = self.dims.n;
+        let n = self.n_cur;
         for i in (0..iq).rev() {
             let mut sum = 0.0;
             for k in i + 1..iq {
@@ -493,7 +500,7 @@ impl GoldfarbIdnani {
     /// Appends `d` as the new column of `R` after rotating `d[iq..]` onto
     /// `d[iq]` (and `J` alike). Returns false when the new row is dependent.
     fn add_constraint(&mut self, iq: &mut usize, r_norm: &mut f64) -> bool {
-        let n = self.dims.n;
+        let n = self.n_cur;
         let d = &mut self.d;
         let jm = &mut self.j;
         let mut jj = n;
@@ -539,7 +546,7 @@ impl GoldfarbIdnani {
 
     /// Removes active row `row` and restores the triangular form of `R`.
     fn delete_constraint(&mut self, iq: &mut usize, row: usize) {
-        let n = self.dims.n;
+        let n = self.n_cur;
         let p = self.dims.n_eq;
         let mut qq = usize::MAX;
         for i in p..*iq {
@@ -693,6 +700,35 @@ mod tests {
                 assert!((v - if r == col { 1.0 } else { 0.0 }).abs() < 1e-12, "({r}, {col}): {v}");
             }
         }
+    }
+
+    #[test]
+    fn a_smaller_problem_after_a_larger_one_is_solved_as_by_a_solver_of_its_size() {
+        // One workspace for n ≤ 4: a 4-variable QP leaves J, R, x, d, z filled; the 2-variable
+        // QP that follows must not read any of it (the answer of a fresh 2-variable solver,
+        // bit for bit), and a Hessian that is not square or too large is refused.
+        let mut big = GoldfarbIdnani::new(QpDims { n: 4, n_eq: 0, n_ineq: 4 }, QpSettings::default());
+        let h4 = [4.0, 1.0, 0.0, 0.5, 1.0, 3.0, 0.2, 0.0, 0.0, 0.2, 2.0, 0.1, 0.5, 0.0, 0.1, 1.5];
+        let q4 = [1.0, -2.0, 3.0, -1.0];
+        let c4 = [-1.0, -1.0, -1.0, -1.0, -1.0, 0.0, 1.0, 0.0, 0.0, -1.0, 0.0, 1.0];
+        let d4 = [-0.5, -0.3, 0.2];
+        let p4 = DenseQp { hessian: &h4, linear: &q4, eq_matrix: &[], eq_rhs: &[], ineq_matrix: &c4, ineq_rhs: &d4 };
+        assert_eq!(big.solve_problem(&p4), QpStatus::Solved);
+        assert!(big.info().active_set_size > 0);
+        let h2 = [2.0, 0.5, 0.5, 1.0];
+        let q2 = [-1.0, 2.0];
+        let c2 = [-1.0, -1.0, -1.0, 0.0];
+        let d2 = [0.0, 0.4];
+        let p2 = DenseQp { hessian: &h2, linear: &q2, eq_matrix: &[], eq_rhs: &[], ineq_matrix: &c2, ineq_rhs: &d2 };
+        let mut small = GoldfarbIdnani::new(QpDims { n: 2, n_eq: 0, n_ineq: 2 }, QpSettings::default());
+        assert_eq!(small.solve_problem(&p2), QpStatus::Solved);
+        assert_eq!(big.solve_problem(&p2), QpStatus::Solved);
+        assert_eq!(big.solution().len(), 2);
+        assert_eq!(big.solution(), small.solution());
+        assert_eq!(&big.ineq_dual()[..2], small.ineq_dual());
+        assert!(small.ineq_dual().iter().any(|&m| m > 1e-6), "no active row: the test would not see the duals");
+        assert_eq!(big.factorize(&[1.0, 0.0, 0.0]), QpStatus::InvalidInput);
+        assert_eq!(big.factorize(&[1.0; 25]), QpStatus::InvalidInput);
     }
 
     #[test]

@@ -33,9 +33,10 @@
 //! `x` in the optimal set of the whole stack (a strictly convex QP, solved
 //! exactly), so that the result is unique.
 //!
-//! Everything is preallocated by [`HierarchicalSolver::new`]; the Goldfarb–
-//! Idnani problem has fixed dimensions (`n + max_ineq_rows` variables, unused
-//! ones with unit Hessian and no constraint; unused rows `0 ≤ 1`).
+//! Everything is preallocated by [`HierarchicalSolver::new`] for the largest
+//! QP (`n + max_ineq_rows` variables); each level's QP is posed in only the
+//! `d = n − rank` coordinates its null space has left plus its own slacks,
+//! so the levels below a large equality task cost `O(d²)`, not `O(n²)`.
 
 #![allow(clippy::needless_range_loop)] // dense index arithmetic reads best as loops
 
@@ -47,8 +48,9 @@ use crate::qp::{GoldfarbIdnani, QpDims, QpStatus};
 pub struct HierarchicalSolver {
     dims: SotDims,
     settings: SotSettings,
-    /// QP variables: `n` (reduced `y`, padded) + `max_ineq_rows` (slacks).
-    nv: usize,
+    /// Variables of the QP being built: `d = n − rank` reduced coordinates,
+    /// then the current level's slacks (row stride of `hess` and `ain`).
+    nq: usize,
     gi: GoldfarbIdnani,
     /// Orthogonal `n × n`; vector `c` is `basis[c n .. (c + 1) n]`. The first
     /// `rank` vectors span the fixed equality rows, the others are `N`.
@@ -103,7 +105,7 @@ impl HierarchicalSolver {
         Self {
             dims,
             settings,
-            nv,
+            nq: nv,
             gi: GoldfarbIdnani::new(QpDims { n: nv, n_eq: 0, n_ineq: m_cap }, settings.qp),
             basis,
             rank: 0,
@@ -342,6 +344,7 @@ impl HierarchicalSolver {
         let n = self.dims.n;
         let r = self.rank;
         let d = n - r;
+        self.nq = d + current.map_or(0, |l| l.ineq_rows());
         let mut cnt = 0usize;
         let h = &problem.hard;
         for i in 0..n {
@@ -370,7 +373,7 @@ impl HierarchicalSolver {
         if let Some(level) = current {
             for i in 0..level.ineq_rows() {
                 let gx = self.project(&level.ineq_matrix[i * n..(i + 1) * n], d);
-                cnt = self.push_rows(cnt, d, gx, level.ineq_lower[i], level.ineq_upper[i], Some(n + i), None);
+                cnt = self.push_rows(cnt, d, gx, level.ineq_lower[i], level.ineq_upper[i], Some(d + i), None);
             }
         }
         self.rows = cnt;
@@ -400,12 +403,12 @@ impl HierarchicalSolver {
         slack: Option<usize>,
         margin: Option<f64>,
     ) -> usize {
-        let nv = self.nv;
+        let nq = self.nq;
         for (sign, bound) in [(1.0, hi), (-1.0, lo)] {
             if !bound.is_finite() {
                 continue;
             }
-            let row = &mut self.ain[cnt * nv..(cnt + 1) * nv];
+            let row = &mut self.ain[cnt * nq..(cnt + 1) * nq];
             row.fill(0.0);
             for j in 0..d {
                 row[j] = sign * self.gproj[j];
@@ -425,8 +428,8 @@ impl HierarchicalSolver {
 
     /// Runs one GI solve, accumulating statistics.
     fn run_qp(&mut self) -> QpStatus {
-        let rows = self.rows;
-        let st = self.gi.solve(&self.lin, &[], &[], &self.ain[..rows * self.nv], &self.bin[..rows]);
+        let (rows, nq) = (self.rows, self.nq);
+        let st = self.gi.solve(&self.lin[..nq], &[], &[], &self.ain[..rows * nq], &self.bin[..rows]);
         if st != QpStatus::Solved {
             self.info.last_qp_failure = st;
         }
@@ -448,13 +451,14 @@ impl HierarchicalSolver {
     /// Level `k` by proximal iterations; on success `x̄ ← x̄ + N y*`.
     fn solve_level(&mut self, problem: &StackProblem<'_>, k: usize, feasible: bool) -> LevelEnd {
         let n = self.dims.n;
-        let nv = self.nv;
         let r = self.rank;
         let d = n - r;
         let level = &problem.levels[k];
         let (pk, mk) = (level.eq_rows(), level.ineq_rows());
         let mut margin = feasible.then_some(0.0);
         self.build_constraints(problem, k, Some(level), margin);
+        // The QP in z = (y, v): d + mk variables, row stride nq.
+        let nv = self.nq;
         // M = A_k N, e = A_k x̄ − b_k, Mᵀ e; scale of the rows.
         let mut scale: f64 = 1.0;
         for i in 0..pk {
@@ -475,7 +479,7 @@ impl HierarchicalSolver {
             self.mte[j] = (0..pk).map(|i| self.m_proj[i * n + j] * self.e_res[i]).sum();
         }
         // H = [MᵀM + ρ I, 0; 0, I].
-        self.hess.fill(0.0);
+        self.hess[..nv * nv].fill(0.0);
         // MᵀM row by row of M (contiguous): the upper triangle accumulated over i in order,
         // then mirrored.
         for i in 0..pk {
@@ -496,7 +500,7 @@ impl HierarchicalSolver {
             self.hess[a * nv + a] = 1.0;
         }
         self.y[..d].fill(0.0);
-        self.lin.fill(0.0);
+        self.lin[..nv].fill(0.0);
         let x_norm = dot(&self.x, &self.x).sqrt();
         // Scale of the level: its value at x̄ and its gradient there (the
         // rounding floor of ρ‖Δy‖ is about ε‖Mᵀe‖, whatever ρ).
@@ -509,7 +513,7 @@ impl HierarchicalSolver {
                 for a in 0..d {
                     self.hess[a * nv + a] += rho - rho_factorized;
                 }
-                if self.gi.factorize(&self.hess) != QpStatus::Solved {
+                if self.gi.factorize(&self.hess[..nv * nv]) != QpStatus::Solved {
                     return LevelEnd::Failed(SotStatus::NumericalError);
                 }
                 rho_factorized = rho;
@@ -544,7 +548,7 @@ impl HierarchicalSolver {
                 f += ri * ri;
             }
             for i in 0..mk {
-                f += z[n + i] * z[n + i];
+                f += z[d + i] * z[d + i];
             }
             let xn = 1.0 + x_norm + y2.sqrt();
             if rho * step2.sqrt() * xn <= self.settings.proximal_tol * (1.0 + f + (g0 + f0) * xn) {
@@ -575,19 +579,19 @@ impl HierarchicalSolver {
     /// `min ½‖x̄ + N y‖²` over the optimal set of the whole stack.
     fn minimum_norm_stage(&mut self, problem: &StackProblem<'_>, feasible: bool) -> Result<(), SotStatus> {
         let n = self.dims.n;
-        let nv = self.nv;
         let r = self.rank;
         let d = n - r;
         let margin = feasible.then_some(0.0);
         self.build_constraints(problem, problem.levels.len(), None, margin);
-        self.hess.fill(0.0);
+        let nv = self.nq;
+        self.hess[..nv * nv].fill(0.0);
         for a in 0..nv {
             self.hess[a * nv + a] = 1.0;
         }
-        if self.gi.factorize(&self.hess) != QpStatus::Solved {
+        if self.gi.factorize(&self.hess[..nv * nv]) != QpStatus::Solved {
             return Err(SotStatus::NumericalError);
         }
-        self.lin.fill(0.0);
+        self.lin[..nv].fill(0.0);
         for j in 0..d {
             self.lin[j] = dot(&self.basis[(r + j) * n..(r + j + 1) * n], &self.x);
         }
