@@ -53,6 +53,13 @@ fn benches(c: &mut Criterion) {
             black_box(d.dtau_dq[(0, 0)])
         })
     });
+    let mut analytical = AnalyticalRneaDerivatives::new(&model);
+    g.bench_function("rnea_derivatives (analytical, q, v and a)", |b| {
+        b.iter(|| {
+            analytical.compute(&model, &q, &v, &a, &fext);
+            black_box(analytical.dtau_dq[(0, 0)])
+        })
+    });
     g.finish();
 }
 

@@ -14,7 +14,8 @@
 //! | [`rnea`] | (2.10) | inverse dynamics with external wrenches |
 //! | [`crba`] | (2.10) `M` | joint-space inertia matrix |
 //! | [`forward_dynamics`] | (2.13) | accelerations from torques and wrenches |
-//! | [`derivatives`] | | exact derivatives of RNEA |
+//! | [`derivatives`] | | exact derivatives of RNEA by dual numbers (the oracle) |
+//! | [`rnea_derivatives`] | (2.10) | analytical derivatives of RNEA, one pass |
 //! | [`symmetry`] | (2.12e) | left/right mirror map |
 //! | [`transmission`] | | actuators' reflected inertia from `<transmission>` |
 
@@ -29,6 +30,7 @@ pub mod jacobian;
 pub mod kinematics;
 pub mod model;
 pub mod rnea;
+pub mod rnea_derivatives;
 pub mod scalar;
 pub mod spatial;
 pub mod symmetry;
@@ -49,6 +51,7 @@ pub use kinematics::{
 };
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};
+pub use rnea_derivatives::AnalyticalRneaDerivatives;
 pub use scalar::Scalar;
 pub use symmetry::SymmetryMap;
 pub use urdf::{load_urdf, parse_urdf};

@@ -1,0 +1,118 @@
+//! The analytical RNEA derivatives against two independent computations: the
+//! dual-number passes they replace (exact to rounding) and central finite
+//! differences of RNEA itself.
+
+mod common;
+
+use common::{Rng, biped, biped_urdf};
+use exo_model::spatial::{Force, Vec3};
+use exo_model::*;
+
+fn reference_model() -> Model {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../problems/atalante/atalante_patient.urdf");
+    load_urdf(std::path::Path::new(path), BaseKind::Floating).expect("reference model loads")
+}
+
+struct Case {
+    q: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    fext: Vec<ExternalWrench<f64>>,
+}
+
+fn random_case(model: &Model, rng: &mut Rng, frames: &[&str]) -> Case {
+    let n = model.nv();
+    let mut q = rng.vec(n, 0.8);
+    if model.base == BaseKind::Floating {
+        q[4] *= 0.5; // pitch away from the gimbal lock of the base's angles
+    }
+    let fext = frames
+        .iter()
+        .map(|f| ExternalWrench {
+            frame: model.frame_id(f).unwrap_or_else(|| panic!("frame {f}")),
+            wrench: Force {
+                lin: Vec3([60.0 * rng.uniform(), 60.0 * rng.uniform(), 400.0 + 100.0 * rng.uniform()]),
+                ang: Vec3([10.0 * rng.uniform(), 10.0 * rng.uniform(), 5.0 * rng.uniform()]),
+            },
+        })
+        .collect();
+    Case { q, v: rng.vec(n, 2.0), a: rng.vec(n, 4.0), fext }
+}
+
+/// Largest entry difference of the three matrices, relative to the largest entry of each.
+fn against_oracle(model: &Model, cases: usize, seed: u64, frames: &[&str]) -> f64 {
+    let mut rng = Rng::new(seed);
+    let mut fast = AnalyticalRneaDerivatives::new(model);
+    let mut dual = RneaDerivatives::new(model, frames.len());
+    let mut data = Data::new(model);
+    let mut worst: f64 = 0.0;
+    for _ in 0..cases {
+        let c = random_case(model, &mut rng, frames);
+        fast.compute(model, &c.q, &c.v, &c.a, &c.fext);
+        dual.compute(model, &c.q, &c.v, &c.a, &c.fext);
+        for (x, y) in [(&fast.dtau_dq, &dual.dtau_dq), (&fast.dtau_dv, &dual.dtau_dv), (&fast.dtau_da, &dual.dtau_da)] {
+            let scale = y.amax().max(1.0);
+            worst = worst.max((x - y).amax() / scale);
+        }
+        let tau = rnea(model, &mut data, &c.q, &c.v, &c.a, &c.fext);
+        let scale = tau.amax().max(1.0);
+        let dt = fast.tau.iter().zip(tau.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        worst = worst.max(dt / scale);
+    }
+    worst
+}
+
+#[test]
+fn equal_the_dual_number_derivatives_on_the_test_biped() {
+    // Floating base, a general (Henke) axis, a prismatic and a continuous joint, armatures,
+    // wrenches on both soles.
+    let model = biped();
+    let err = against_oracle(&model, 50, 3, &["left_sole", "right_sole"]);
+    assert!(err < 1e-12, "relative difference {err}");
+}
+
+#[test]
+fn equal_the_dual_number_derivatives_on_the_reference_model() {
+    let model = reference_model();
+    let soles: Vec<&str> =
+        model.frames.iter().map(|f| f.name.as_str()).filter(|n| n.ends_with("sole") || n.contains("sole")).collect();
+    assert!(soles.len() >= 2, "the reference model's sole frames: {soles:?}");
+    let err = against_oracle(&model, 20, 5, &soles[..2]);
+    assert!(err < 1e-12, "relative difference {err}");
+}
+
+#[test]
+fn equal_the_dual_number_derivatives_with_a_fixed_base_and_no_wrench() {
+    let model = parse_urdf(&biped_urdf(), "test_biped.urdf", BaseKind::Fixed).expect("fixed-base biped");
+    let err = against_oracle(&model, 30, 7, &[]);
+    assert!(err < 1e-12, "relative difference {err}");
+}
+
+#[test]
+fn match_central_finite_differences_of_rnea() {
+    let model = biped();
+    let n = model.nv();
+    let mut rng = Rng::new(11);
+    let c = random_case(&model, &mut rng, &["left_sole", "right_sole"]);
+    let mut d = AnalyticalRneaDerivatives::new(&model);
+    d.compute(&model, &c.q, &c.v, &c.a, &c.fext);
+    let mut data = Data::new(&model);
+    let h = 1e-6;
+    let mut worst: f64 = 0.0;
+    for k in 0..n {
+        for (which, mat) in [(0, &d.dtau_dq), (1, &d.dtau_dv), (2, &d.dtau_da)] {
+            let mut xs = [c.q.clone(), c.v.clone(), c.a.clone()];
+            xs[which][k] += h;
+            let tp = rnea(&model, &mut data, &xs[0], &xs[1], &xs[2], &c.fext).clone();
+            xs[which][k] -= 2.0 * h;
+            let tm = rnea(&model, &mut data, &xs[0], &xs[1], &xs[2], &c.fext).clone();
+            let fd = (tp - tm) / (2.0 * h);
+            worst = worst.max((fd - mat.column(k)).amax());
+        }
+    }
+    assert!(worst < 1e-5, "largest difference to finite differences {worst}");
+    // ∂τ/∂a is the CRBA's M, and the derivative matrices are not trivially zero.
+    let m = crba(&model, &mut data, &c.q).clone();
+    assert!((&d.dtau_da - &m).amax() < 1e-12 * m.amax());
+    assert!(d.dtau_dq.amax() > 1.0 && d.dtau_dv.amax() > 0.1);
+}
