@@ -31,6 +31,8 @@ fn benches(c: &mut Criterion) {
     g.bench_function("forward_dynamics", |b| {
         b.iter(|| black_box(forward_dynamics(&model, &mut data, &q, &v, &tau, &[]).unwrap()[0]))
     });
+    let mut aba = Aba::new(&model);
+    g.bench_function("aba", |b| b.iter(|| black_box(aba.compute(&model, &q, &v, &tau, &[]).unwrap()[0])));
     g.bench_function("all_frame_jacobians", |b| {
         b.iter(|| {
             forward_kinematics(&model, &mut data, &q);

@@ -14,11 +14,13 @@
 //! | [`rnea`] | (2.10) | inverse dynamics with external wrenches |
 //! | [`crba`] | (2.10) `M` | joint-space inertia matrix |
 //! | [`forward_dynamics`] | (2.13) | accelerations from torques and wrenches |
+//! | [`aba`] | (2.13) | the same by the Articulated-Body Algorithm |
 //! | [`derivatives`] | | exact derivatives of RNEA by dual numbers (the oracle) |
 //! | [`rnea_derivatives`] | (2.10) | analytical derivatives of RNEA, one pass |
 //! | [`symmetry`] | (2.12e) | left/right mirror map |
 //! | [`transmission`] | | actuators' reflected inertia from `<transmission>` |
 
+pub mod aba;
 pub mod centroidal;
 pub mod com;
 pub mod crba;
@@ -37,6 +39,7 @@ pub mod symmetry;
 pub mod transmission;
 pub mod urdf;
 
+pub use aba::{Aba, AbaError};
 pub use centroidal::{centroidal_momentum, kinetic_energy, potential_energy};
 pub use com::{center_of_mass, center_of_mass_velocity, com_jacobian};
 pub use crba::crba;

@@ -32,6 +32,7 @@ fn algorithms_allocate_nothing_after_setup() {
     let mut data = Data::new(&model);
     let mut derivatives = RneaDerivatives::new(&model, 2);
     let mut analytical = AnalyticalRneaDerivatives::new(&model);
+    let mut aba = Aba::new(&model);
     let q = vec![0.1; n];
     let v = vec![0.2; n];
     let a = vec![0.3; n];
@@ -52,6 +53,7 @@ fn algorithms_allocate_nothing_after_setup() {
         centroidal_momentum(&model, &mut data);
         derivatives.compute(&model, &q, &v, &a, &fext);
         analytical.compute(&model, &q, &v, &a, &fext);
+        aba.compute(&model, &q, &v, &a, &fext).unwrap();
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert_eq!(after - before, 0, "{} allocations in the loop", after - before);

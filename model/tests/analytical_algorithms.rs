@@ -1,6 +1,7 @@
-//! The analytical RNEA derivatives against two independent computations: the
-//! dual-number passes they replace (exact to rounding) and central finite
-//! differences of RNEA itself.
+//! The analytical algorithms against independent computations: the RNEA
+//! derivatives against the dual-number passes they replace (exact to
+//! rounding) and central finite differences of RNEA itself; the
+//! Articulated-Body Algorithm against RNEA + CRBA + LᵀL and RNEA.
 
 mod common;
 
@@ -115,4 +116,48 @@ fn match_central_finite_differences_of_rnea() {
     let m = crba(&model, &mut data, &c.q).clone();
     assert!((&d.dtau_da - &m).amax() < 1e-12 * m.amax());
     assert!(d.dtau_dq.amax() > 1.0 && d.dtau_dv.amax() > 0.1);
+}
+
+/// The Articulated-Body Algorithm against RNEA + CRBA + LᵀL (`forward_dynamics`), and RNEA of
+/// its accelerations giving back the torques.
+#[test]
+fn the_articulated_body_algorithm_agrees_with_crba_and_inverts_rnea() {
+    for (model, frames, seed) in [
+        (biped(), vec!["left_sole", "right_sole"], 21),
+        (reference_model(), vec![], 22),
+        (parse_urdf(&biped_urdf(), "test_biped.urdf", BaseKind::Fixed).expect("fixed base"), vec!["left_sole"], 23),
+    ] {
+        let mut rng = Rng::new(seed);
+        let mut aba = Aba::new(&model);
+        let mut data = Data::new(&model);
+        let mut worst: (f64, f64) = (0.0, 0.0);
+        for _ in 0..20 {
+            let c = random_case(&model, &mut rng, &frames);
+            let mut tau = rng.vec(model.nv(), 50.0);
+            for t in tau.iter_mut().take(model.n_base()) {
+                *t = 0.0;
+            }
+            let ddq = aba.compute(&model, &c.q, &c.v, &tau, &c.fext).expect("regular model").to_vec();
+            let reference = forward_dynamics(&model, &mut data, &c.q, &c.v, &tau, &c.fext).expect("regular").clone();
+            let scale = reference.amax().max(1.0);
+            worst.0 =
+                worst.0.max(ddq.iter().zip(reference.iter()).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / scale);
+            let back = rnea(&model, &mut data, &c.q, &c.v, &ddq, &c.fext);
+            let tscale = tau.iter().fold(1.0f64, |m, t| m.max(t.abs()));
+            worst.1 = worst.1.max(back.iter().zip(&tau).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / tscale);
+            assert!(reference.amax() > 1.0, "accelerations too small to compare");
+        }
+        assert!(
+            worst.0 < 1e-10 && worst.1 < 1e-10,
+            "{}: ABA vs CRBA {:e}, RNEA(ABA) − τ {:e}",
+            model.name,
+            worst.0,
+            worst.1
+        );
+        // A NaN state is refused, not propagated.
+        let mut q = vec![0.0; model.nv()];
+        q[model.nv() - 1] = f64::NAN;
+        let zeros = vec![0.0; model.nv()];
+        assert!(matches!(aba.compute(&model, &q, &zeros, &zeros, &[]), Err(AbaError::NonFinite)));
+    }
 }
