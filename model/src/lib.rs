@@ -56,7 +56,7 @@ pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, Joint
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};
 pub use rnea_derivatives::AnalyticalRneaDerivatives;
 pub use scalar::Scalar;
-pub use symmetry::SymmetryMap;
+pub use symmetry::{DEFAULT_SYMMETRY_TOLERANCE, SymmetryMap};
 pub use urdf::{load_urdf, parse_urdf};
 pub mod artifact;
 pub mod patient;

@@ -17,14 +17,30 @@ pub struct SymmetryMap {
     pub frame_pairs: Vec<(usize, usize)>,
 }
 
+/// Default tolerance of [`SymmetryMap::derive`]: 1 µm between a joint and
+/// the mirror image of its mirror joint, `1 − |cos θ| ≤ 1e-6` between their axes.
+pub const DEFAULT_SYMMETRY_TOLERANCE: f64 = 1e-6;
+
 impl SymmetryMap {
     /// Derives the map from the model: joints and frames are paired by
     /// swapping `left` and `right` in their names (e.g. `left_knee` ↔
     /// `right_knee`), the sign of each pair from the geometry of the axes at
     /// the neutral configuration. Fails, naming the joint, when the model is
-    /// not mirror-symmetric.
+    /// not mirror-symmetric within [`DEFAULT_SYMMETRY_TOLERANCE`].
     pub fn derive(model: &Model, left: &str, right: &str) -> Result<SymmetryMap, ModelError> {
+        Self::derive_within(model, left, right, DEFAULT_SYMMETRY_TOLERANCE)
+    }
+
+    /// [`SymmetryMap::derive`] with a tolerance: the largest distance (m)
+    /// between a joint origin and the mirror image of its mirror joint's at
+    /// the neutral configuration, and the largest `1 − |cos θ|` between their
+    /// axes. A refusal names the joint with the largest mismatch, its value
+    /// and how many joints exceed the tolerance.
+    pub fn derive_within(model: &Model, left: &str, right: &str, tolerance: f64) -> Result<SymmetryMap, ModelError> {
         let err = |message: String| ModelError::Invalid { path: model.name.clone(), message };
+        if !(tolerance.is_finite() && tolerance >= 0.0) {
+            return Err(err(format!("symmetry tolerance {tolerance} must be a finite number ≥ 0")));
+        }
         let nq = model.nq();
         let mut perm = vec![0; nq];
         let mut sign = vec![1.0; nq];
@@ -41,6 +57,9 @@ impl SymmetryMap {
             }
         };
         let mirror_vec = |p: Vec3<f64>| Vec3([p.0[0], -p.0[1], p.0[2]]);
+        // The largest position and axis mismatches, with the joints they belong to.
+        let (mut worst_pos, mut worst_axis) = ((0.0f64, 0usize, 0usize), (0.0f64, 0usize, 0usize));
+        let mut beyond = 0usize;
         for (i, joint) in model.joints.iter().enumerate() {
             if joint.is_base {
                 // x, z, pitch are even; y, roll, yaw are odd.
@@ -57,18 +76,18 @@ impl SymmetryMap {
                 .ok_or_else(|| err(format!("joint `{}` has no mirror joint `{other}`", joint.name)))?;
             let xi = &data.o_x_i[i];
             let xk = &data.o_x_i[k];
-            if (mirror_vec(xi.trans) - xk.trans).norm() > 1e-6 {
-                return Err(err(format!(
-                    "joint `{}` at {:?} does not mirror `{other}` at {:?}",
-                    joint.name, xi.trans.0, xk.trans.0
-                )));
-            }
+            let dist = (mirror_vec(xi.trans) - xk.trans).norm();
             let ai = xi.rot.mul_vec(&joint.axis.vector());
             let ak = xk.rot.mul_vec(&model.joints[k].axis.vector());
             let d = ak.dot(&mirror_vec(ai));
-            if (d.abs() - 1.0).abs() > 1e-6 {
-                return Err(err(format!("the axis of joint `{}` does not mirror the axis of `{other}`", joint.name)));
+            let axis = (d.abs() - 1.0).abs();
+            if dist > worst_pos.0 {
+                worst_pos = (dist, i, k);
             }
+            if axis > worst_axis.0 {
+                worst_axis = (axis, i, k);
+            }
+            beyond += usize::from(dist > tolerance || axis > tolerance);
             // A reflection maps a translation to its image and reverses rotations.
             let s = match joint.kind {
                 JointKind::Prismatic => d.signum(),
@@ -76,6 +95,28 @@ impl SymmetryMap {
             };
             perm[joint.idx] = model.joints[k].idx;
             sign[joint.idx] = s;
+        }
+        let name = |j: usize| &model.joints[j].name;
+        if worst_pos.0 > tolerance {
+            let (dist, i, k) = worst_pos;
+            return Err(err(format!(
+                "joint `{}` at {:?} does not mirror `{}` at {:?}: {dist:.3e} m apart, beyond the symmetry tolerance \
+                 {tolerance:e} ({beyond} joint(s) beyond it; largest axis mismatch 1 − |cos θ| = {:.3e})",
+                name(i),
+                data.o_x_i[i].trans.0,
+                name(k),
+                data.o_x_i[k].trans.0,
+                worst_axis.0
+            )));
+        }
+        if worst_axis.0 > tolerance {
+            let (axis, i, k) = worst_axis;
+            return Err(err(format!(
+                "the axis of joint `{}` does not mirror the axis of `{}`: 1 − |cos θ| = {axis:.3e}, beyond the \
+                 symmetry tolerance {tolerance:e} ({beyond} joint(s) beyond it)",
+                name(i),
+                name(k)
+            )));
         }
         let mut frame_pairs = Vec::new();
         for (i, f) in model.frames.iter().enumerate() {

@@ -289,3 +289,24 @@ fn an_added_frame_moves_with_its_body_at_its_offset() {
         assert!(max_abs_diff(&expect_v.0, &va.lin.0) < 1e-12 && max_abs_diff(&vp.ang.0, &va.ang.0) < 1e-12);
     }
 }
+
+/// A description 10 µm asymmetric at one knee: refused with the default tolerance, naming the
+/// joint and the mismatch, accepted with a tolerance that covers it, with the same map as the
+/// symmetric model; a negative or NaN tolerance is refused.
+#[test]
+fn the_symmetry_tolerance_accepts_a_small_asymmetry_and_reports_the_largest() {
+    let urdf = common::biped_urdf();
+    let at = urdf.find(r#"<joint name="right_knee""#).expect("right knee");
+    let end = at + urdf[at..].find("</joint>").expect("end of joint");
+    let joint = urdf[at..end].replacen(r#"xyz="0.02 "#, r#"xyz="0.02001 "#, 1);
+    assert_ne!(joint, urdf[at..end], "the knee origin was moved");
+    let shifted = format!("{}{}{}", &urdf[..at], joint, &urdf[end..]);
+    let model = parse_urdf(&shifted, "asymmetric.urdf", BaseKind::Floating).unwrap();
+    let e = SymmetryMap::derive(&model, "left", "right").unwrap_err().to_string();
+    assert!(e.contains("knee") && e.contains("1.000e-5 m apart") && e.contains("tolerance"), "{e}");
+    let sym = SymmetryMap::derive_within(&model, "left", "right", 1e-4).expect("within 0.1 mm");
+    assert_eq!(sym, SymmetryMap::derive(&biped(), "left", "right").unwrap());
+    for bad in [-1.0, f64::NAN] {
+        assert!(SymmetryMap::derive_within(&model, "left", "right", bad).is_err());
+    }
+}

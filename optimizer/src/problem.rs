@@ -222,17 +222,28 @@ pub struct DomainSpec {
     pub cyclic: bool,
 }
 
-/// `[symmetry]`: the name fragments the left/right mirror map swaps.
+/// `[symmetry]`: the name fragments the left/right mirror map swaps, and how
+/// far from mirror-symmetric the model may be.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SymmetrySpec {
     pub left: String,
     pub right: String,
+    /// Largest distance (m) between a joint and the mirror image of its
+    /// mirror joint, and largest `1 − |cos θ|` between their axes
+    /// ([`exo_model::SymmetryMap::derive_within`]); default 1e-6. A public
+    /// description a few µm asymmetric needs a larger one.
+    #[serde(default = "default_symmetry_tolerance")]
+    pub tolerance: f64,
+}
+
+fn default_symmetry_tolerance() -> f64 {
+    exo_model::DEFAULT_SYMMETRY_TOLERANCE
 }
 
 impl Default for SymmetrySpec {
     fn default() -> Self {
-        SymmetrySpec { left: "left".into(), right: "right".into() }
+        SymmetrySpec { left: "left".into(), right: "right".into(), tolerance: default_symmetry_tolerance() }
     }
 }
 
@@ -387,7 +398,11 @@ impl Problem {
         let positive = |field: &str, x: f64| {
             if x.is_finite() && x > 0.0 { Ok(()) } else { Err(invalid(field, format!("must be positive, got {x}"))) }
         };
-        let symmetry = SymmetryMap::derive(&model, &spec.symmetry.left, &spec.symmetry.right)
+        let tol = spec.symmetry.tolerance;
+        if !(tol.is_finite() && tol >= 0.0) {
+            return Err(invalid("symmetry.tolerance", format!("must be a finite number ≥ 0, got {tol}")));
+        }
+        let symmetry = SymmetryMap::derive_within(&model, &spec.symmetry.left, &spec.symmetry.right, tol)
             .map_err(|source| ProblemError::Model { path: p.clone(), source })?;
         // Standing posture.
         let mut q_stand = vec![0.0; model.nq()];

@@ -119,3 +119,18 @@ fn non_finite_numbers_are_refused() {
         assert!(e.contains("footrolling.toml: ") && e.contains(field) && e.contains("finite"), "{to}: {e}");
     }
 }
+
+/// `[symmetry] tolerance`: a negative or NaN one names its field; one that covers the reference
+/// model parses as the default does.
+#[test]
+fn the_symmetry_tolerance_is_a_checked_problem_setting() {
+    for to in ["right = \"right\"\ntolerance = -1e-6", "right = \"right\"\ntolerance = nan"] {
+        let e = error_of("right = \"right\"", to);
+        assert!(e.contains("footrolling.toml: ") && e.contains("symmetry.tolerance"), "{to}: {e}");
+    }
+    let (text, path) = footrolling_text();
+    let pb = Problem::parse(text.replacen("right = \"right\"", "right = \"right\"\ntolerance = 1e-4", 1), &path)
+        .expect("a looser tolerance parses");
+    assert_eq!(pb.spec.symmetry.tolerance, 1e-4);
+    assert_eq!(pb.symmetry, Problem::parse(footrolling_text().0, &path).unwrap().symmetry);
+}
