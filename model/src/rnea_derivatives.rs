@@ -42,25 +42,26 @@ use nalgebra::DMatrix;
 use crate::kinematics::{joint_placement, world_subspace};
 use crate::model::Model;
 use crate::rnea::ExternalWrench;
+use crate::scalar::Scalar;
 use crate::spatial::{Force, Inertia, Mat3, Motion, Transform, Vec3};
 
 /// A 6 × 6 matrix mapping motions to forces, (angular, linear) blocks, row-major.
-type Mat6 = [[f64; 6]; 6];
+type Mat6<S> = [[S; 6]; 6];
 
 #[inline(always)]
-fn motion6(m: &Motion<f64>) -> [f64; 6] {
+fn motion6<S: Scalar>(m: &Motion<S>) -> [S; 6] {
     [m.ang.0[0], m.ang.0[1], m.ang.0[2], m.lin.0[0], m.lin.0[1], m.lin.0[2]]
 }
 
 #[inline(always)]
-fn force_of(a: &[f64; 6]) -> Force<f64> {
+fn force_of<S: Scalar>(a: &[S; 6]) -> Force<S> {
     Force { ang: Vec3([a[0], a[1], a[2]]), lin: Vec3([a[3], a[4], a[5]]) }
 }
 
 #[inline(always)]
-fn mat6_mul(y: &Mat6, m: &Motion<f64>) -> Force<f64> {
+fn mat6_mul<S: Scalar>(y: &Mat6<S>, m: &Motion<S>) -> Force<S> {
     let x = motion6(m);
-    let mut out = [0.0; 6];
+    let mut out = [S::zero(); 6];
     for (o, row) in out.iter_mut().zip(y) {
         *o = row[0] * x[0] + row[1] * x[1] + row[2] * x[2] + row[3] * x[3] + row[4] * x[4] + row[5] * x[5];
     }
@@ -69,9 +70,9 @@ fn mat6_mul(y: &Mat6, m: &Motion<f64>) -> Force<f64> {
 
 /// `Yᵀ s` as a 6-vector (to pair with motions by a plain dot product).
 #[inline(always)]
-fn mat6_tr_mul(y: &Mat6, s: &Motion<f64>) -> [f64; 6] {
+fn mat6_tr_mul<S: Scalar>(y: &Mat6<S>, s: &Motion<S>) -> [S; 6] {
     let x = motion6(s);
-    let mut out = [0.0; 6];
+    let mut out = [S::zero(); 6];
     for (r, row) in y.iter().enumerate() {
         for c in 0..6 {
             out[c] += row[c] * x[r];
@@ -81,26 +82,26 @@ fn mat6_tr_mul(y: &Mat6, s: &Motion<f64>) -> [f64; 6] {
 }
 
 #[inline(always)]
-fn dot6(a: &[f64; 6], m: &Motion<f64>) -> f64 {
+fn dot6<S: Scalar>(a: &[S; 6], m: &Motion<S>) -> S {
     let x = motion6(m);
     a[0] * x[0] + a[1] * x[1] + a[2] * x[2] + a[3] * x[3] + a[4] * x[4] + a[5] * x[5]
 }
 
 /// The wrench terms of a subtree: `K = Σ (p·l) 1 − l pᵀ`, `Σ m`, `Σ l`.
 #[derive(Clone, Copy, Debug)]
-struct WrenchSums {
-    k: Mat3<f64>,
-    m: Vec3<f64>,
-    l: Vec3<f64>,
+struct WrenchSums<S> {
+    k: Mat3<S>,
+    m: Vec3<S>,
+    l: Vec3<S>,
 }
 
-impl WrenchSums {
+impl<S: Scalar> WrenchSums<S> {
     fn zeros() -> Self {
         WrenchSums { k: Mat3::zeros(), m: Vec3::zeros(), l: Vec3::zeros() }
     }
     /// `E_j` for a joint of world subspace `s`: zero for a prismatic joint.
     #[inline(always)]
-    fn e(&self, s: &Motion<f64>) -> Force<f64> {
+    fn e(&self, s: &Motion<S>) -> Force<S> {
         let w = s.ang;
         Force { ang: self.k.mul_vec(&w) + w.cross(&self.m), lin: w.cross(&self.l) }
     }
@@ -108,31 +109,34 @@ impl WrenchSums {
 
 /// Workspace and result of [`AnalyticalRneaDerivatives::compute`], allocated
 /// once for a model (the same outputs as [`crate::derivatives::RneaDerivatives`]).
+/// Generic over [`Scalar`] like every algorithm here: with `Dual64` inputs
+/// one pass also gives the derivatives of the three matrices along a
+/// direction, i.e. second derivatives of τ.
 #[derive(Clone, Debug)]
-pub struct AnalyticalRneaDerivatives {
-    o_x_i: Vec<Transform<f64>>,
-    s: Vec<Motion<f64>>,
-    v: Vec<Motion<f64>>,
-    a: Vec<Motion<f64>>,
-    dv: Vec<Motion<f64>>,
-    da_q: Vec<Motion<f64>>,
-    da_v: Vec<Motion<f64>>,
+pub struct AnalyticalRneaDerivatives<S: Scalar = f64> {
+    o_x_i: Vec<Transform<S>>,
+    s: Vec<Motion<S>>,
+    v: Vec<Motion<S>>,
+    a: Vec<Motion<S>>,
+    dv: Vec<Motion<S>>,
+    da_q: Vec<Motion<S>>,
+    da_v: Vec<Motion<S>>,
     /// Composite inertia `I^C`, then force `f^C`, then `Y^C`, per subtree.
-    inertia: Vec<Inertia<f64>>,
-    force: Vec<Force<f64>>,
-    y: Vec<Mat6>,
-    wrench: Vec<WrenchSums>,
+    inertia: Vec<Inertia<S>>,
+    force: Vec<Force<S>>,
+    y: Vec<Mat6<S>>,
+    wrench: Vec<WrenchSums<S>>,
     /// The generalized forces `τ = RNEA(q, v, a, fext)` of the last call.
-    pub tau: Vec<f64>,
+    pub tau: Vec<S>,
     /// `∂τ/∂q`, nv × nv.
-    pub dtau_dq: DMatrix<f64>,
+    pub dtau_dq: DMatrix<S>,
     /// `∂τ/∂v`, nv × nv.
-    pub dtau_dv: DMatrix<f64>,
+    pub dtau_dv: DMatrix<S>,
     /// `∂τ/∂a = M(q)`, nv × nv (armature included).
-    pub dtau_da: DMatrix<f64>,
+    pub dtau_da: DMatrix<S>,
 }
 
-impl AnalyticalRneaDerivatives {
+impl<S: Scalar> AnalyticalRneaDerivatives<S> {
     /// Allocates for `model`.
     pub fn new(model: &Model) -> Self {
         let n = model.joints.len();
@@ -147,24 +151,24 @@ impl AnalyticalRneaDerivatives {
             da_v: vec![Motion::zeros(); n],
             inertia: vec![Inertia::zeros(); n],
             force: vec![Force::zeros(); n],
-            y: vec![[[0.0; 6]; 6]; n],
+            y: vec![[[S::zero(); 6]; 6]; n],
             wrench: vec![WrenchSums::zeros(); n],
-            tau: vec![0.0; nv],
-            dtau_dq: DMatrix::zeros(nv, nv),
-            dtau_dv: DMatrix::zeros(nv, nv),
-            dtau_da: DMatrix::zeros(nv, nv),
+            tau: vec![S::zero(); nv],
+            dtau_dq: DMatrix::from_element(nv, nv, S::zero()),
+            dtau_dv: DMatrix::from_element(nv, nv, S::zero()),
+            dtau_da: DMatrix::from_element(nv, nv, S::zero()),
         }
     }
 
     /// Fills `tau` and the three partial derivatives of
     /// `τ = RNEA(q, v, a, fext)`, thesis (2.10) (wrenches in world axes at
     /// their frames, as [`crate::rnea::rnea`] takes them). Allocation-free.
-    pub fn compute(&mut self, model: &Model, q: &[f64], v: &[f64], a: &[f64], fext: &[ExternalWrench<f64>]) {
-        let a0 = Motion { ang: Vec3::zeros(), lin: -model.gravity };
+    pub fn compute(&mut self, model: &Model, q: &[S], v: &[S], a: &[S], fext: &[ExternalWrench<S>]) {
+        let a0 = Motion { ang: Vec3::zeros(), lin: -Vec3::lift(&model.gravity) };
         // Joints on different branches do not act on each other: those entries stay zero.
-        self.dtau_dq.fill(0.0);
-        self.dtau_dv.fill(0.0);
-        self.dtau_da.fill(0.0);
+        self.dtau_dq.fill(S::zero());
+        self.dtau_dv.fill(S::zero());
+        self.dtau_da.fill(S::zero());
         // Forward: placements, world subspaces, velocities, accelerations, the bodies' inertias
         // and forces, Y_k, and the k-independent columns δv_j, A_j, D_j.
         for (i, joint) in model.joints.iter().enumerate() {
@@ -180,15 +184,15 @@ impl AnalyticalRneaDerivatives {
             let dv = v_p.cross_motion(&s);
             self.dv[i] = dv;
             self.da_q[i] = a_p.cross_motion(&s) - dv.cross_motion(&v_p);
-            self.da_v[i] = dv.scale(2.0);
-            let inertia = joint.inertia.transformed(&o_x_i);
+            self.da_v[i] = dv.scale(S::c(2.0));
+            let inertia = Inertia::lift(&joint.inertia).transformed(&o_x_i);
             let h = inertia.mul_motion(&vi);
             self.force[i] = inertia.mul_motion(&ai) + vi.cross_force(&h);
             // Y δ = −I (v × δ) + δ ×* h + v ×* (I δ), column by column.
             let y = &mut self.y[i];
             for c in 0..6 {
-                let mut e = [0.0; 6];
-                e[c] = 1.0;
+                let mut e = [S::zero(); 6];
+                e[c] = S::one();
                 let d = Motion { ang: Vec3([e[0], e[1], e[2]]), lin: Vec3([e[3], e[4], e[5]]) };
                 let col = d.cross_force(&h) + vi.cross_force(&inertia.mul_motion(&d))
                     - inertia.mul_motion(&vi.cross_motion(&d));
@@ -207,14 +211,14 @@ impl AnalyticalRneaDerivatives {
         for w in fext {
             let fr = &model.frames[w.frame];
             let Some(b) = fr.parent else { continue };
-            let p = self.o_x_i[b].compose(&fr.placement).trans;
+            let p = self.o_x_i[b].compose(&Transform::lift(&fr.placement)).trans;
             let (m, l) = (w.wrench.ang, w.wrench.lin);
             self.force[b] -= Force { ang: m + p.cross(&l), lin: l };
             let sums = &mut self.wrench[b];
             let pl = p.dot(&l);
             for r in 0..3 {
                 for c in 0..3 {
-                    sums.k.0[r][c] += if r == c { pl } else { 0.0 } - l.0[r] * p.0[c];
+                    sums.k.0[r][c] += if r == c { pl } else { S::zero() } - l.0[r] * p.0[c];
                 }
             }
             sums.m += m;
@@ -227,7 +231,7 @@ impl AnalyticalRneaDerivatives {
             let inertia = self.inertia[i];
             let y = self.y[i];
             let sums = self.wrench[i];
-            self.tau[ii] = s.dot(&f) + joint.armature * a[ii];
+            self.tau[ii] = s.dot(&f) + a[ii] * S::c(joint.armature);
             let p_i = inertia.mul_motion(&s);
             let q_i = mat6_tr_mul(&y, &s);
             // Columns j ⪯ i (j = i included): row i.
@@ -240,7 +244,7 @@ impl AnalyticalRneaDerivatives {
                 self.dtau_da[(ii, jj)] = sj.dot(&p_i);
                 anc = model.joints[j].parent;
             }
-            self.dtau_da[(ii, ii)] += joint.armature;
+            self.dtau_da[(ii, ii)] += S::c(joint.armature);
             // Row j ≺ i, column i: the subtree of i moved by q_i, q̇_i, q̈_i.
             let fq = s.cross_force(&f) + inertia.mul_motion(&self.da_q[i]) + mat6_mul(&y, &self.dv[i]) + sums.e(&s);
             let fv = inertia.mul_motion(&self.da_v[i]) + mat6_mul(&y, &s);

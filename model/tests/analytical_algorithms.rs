@@ -161,3 +161,47 @@ fn the_articulated_body_algorithm_agrees_with_crba_and_inverts_rnea() {
         assert!(matches!(aba.compute(&model, &q, &zeros, &zeros, &[]), Err(AbaError::NonFinite)));
     }
 }
+
+/// With `Dual64` inputs seeded along `q_k`, one pass gives `∂/∂q_k` of `∂τ/∂q` and `∂τ/∂v`:
+/// second derivatives of τ, against hyper-dual RNEA passes (the optimizer's current Hessian).
+#[test]
+fn a_dual_pass_gives_second_derivatives_equal_to_hyper_dual_rnea() {
+    use num_dual::{Dual64, HyperDual64};
+    let model = biped();
+    let n = model.nv();
+    let mut rng = Rng::new(31);
+    let c = random_case(&model, &mut rng, &["left_sole", "right_sole"]);
+    let mut ad = AnalyticalRneaDerivatives::<Dual64>::new(&model);
+    let mut hd = Data::<HyperDual64>::new(&model);
+    let lift_d = |x: &[f64]| x.iter().map(|&x| Dual64::from(x)).collect::<Vec<_>>();
+    let lift_h = |x: &[f64]| x.iter().map(|&x| HyperDual64::from(x)).collect::<Vec<_>>();
+    let fext_d: Vec<ExternalWrench<Dual64>> =
+        c.fext.iter().map(|w| ExternalWrench { frame: w.frame, wrench: Force::lift(&w.wrench) }).collect();
+    let fext_h: Vec<ExternalWrench<HyperDual64>> =
+        c.fext.iter().map(|w| ExternalWrench { frame: w.frame, wrench: Force::lift(&w.wrench) }).collect();
+    let (vd, ad_in) = (lift_d(&c.v), lift_d(&c.a));
+    let (mut worst, mut largest): (f64, f64) = (0.0, 0.0);
+    for k in [3, 4, 7, 9, 12, n - 1] {
+        let mut qd = lift_d(&c.q);
+        qd[k].eps = 1.0;
+        ad.compute(&model, &qd, &vd, &ad_in, &fext_d);
+        for (j, in_q) in [(2, true), (5, true), (8, true), (k, true), (1, false), (9, false), (n - 2, false)] {
+            let (mut qh, mut vh) = (lift_h(&c.q), lift_h(&c.v));
+            qh[k].eps1 = 1.0;
+            if in_q {
+                qh[j].eps2 = 1.0;
+            } else {
+                vh[j].eps2 = 1.0;
+            }
+            let tau = rnea(&model, &mut hd, &qh, &vh, &lift_h(&c.a), &fext_h).clone();
+            for r in 0..n {
+                let exact = tau[r].eps1eps2;
+                let ours = if in_q { ad.dtau_dq[(r, j)].eps } else { ad.dtau_dv[(r, j)].eps };
+                worst = worst.max((exact - ours).abs());
+                largest = largest.max(exact.abs());
+            }
+        }
+    }
+    assert!(largest > 1.0, "second derivatives too small to compare");
+    assert!(worst < 1e-10 * largest, "largest difference {worst:e} (largest entry {largest:e})");
+}
