@@ -25,8 +25,12 @@
 //!   never couple.
 //!
 //! So, per point:
-//! - `(q, v) × q`: one hyper-dual pass of φ per pair of coupled
-//!   coordinates (the only second-order passes);
+//! - `(q, v) × q` of the dynamics, `λ_dynᵀ ∂²τ/∂x ∂q_i`: one pass of the
+//!   analytical RNEA derivatives ([`exo_model::AnalyticalRneaDerivatives`])
+//!   in `Dual64` per curving `q_i`, whose dual parts are `∂/∂q_i` of
+//!   `∂τ/∂q` and `∂τ/∂v`: every entry of that column at once;
+//! - `(q, v) × q` of the kinematic rows: one hyper-dual pass of the rows
+//!   per pair of coupled coordinates;
 //! - `v × v`: polarization of the part of φ quadratic in v, by real passes;
 //! - `a × q`: `∂(M(q) λ_dyn + Σ_c J_c(q)ᵀ λ_acc,c)/∂q_i` (dynamics and
 //!   contact accelerations), one `Dual64` RNEA pass per `q_i` with gravity
@@ -41,8 +45,8 @@ use num_dual::{Dual64, HyperDual64};
 
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
-    Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar, forward_kinematics_acceleration,
-    forward_kinematics_velocity, frame_classical_acceleration, frame_velocity, rnea,
+    AnalyticalRneaDerivatives, Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar,
+    forward_kinematics_acceleration, forward_kinematics_velocity, frame_classical_acceleration, frame_velocity, rnea,
 };
 
 use super::Transcription;
@@ -198,6 +202,12 @@ pub(super) struct HessianWorkspace {
     zero_r: Vec<f64>,
     /// `Q(e_i)` of the velocity polarization.
     q_unit: Vec<f64>,
+    /// The analytical RNEA derivatives in `Dual64`, its inputs, and
+    /// `λ_dynᵀ ∂²τ/∂x_a ∂q_b` at `[b (nq + nv) + a]`.
+    analytical: AnalyticalRneaDerivatives<Dual64>,
+    vd: Vec<Dual64>,
+    ad: Vec<Dual64>,
+    dyn_second: Vec<f64>,
 }
 
 impl HessianWorkspace {
@@ -220,6 +230,10 @@ impl HessianWorkspace {
             vr: vec![0.0; nv],
             zero_r: vec![0.0; nv],
             q_unit: vec![0.0; nv],
+            analytical: AnalyticalRneaDerivatives::new(model),
+            vd: vec![Dual64::from(0.0); nv],
+            ad: vec![Dual64::from(0.0); nv],
+            dyn_second: vec![0.0; nv * 2 * nv],
         }
     }
 }
@@ -304,6 +318,31 @@ impl Inputs<'_> {
             ws.q_unit[i] = velocity_quadratic(&s.no_gravity, ws, &acc_feet, lambda_dyn);
             ws.vr[i] = 0.0;
         }
+        // (q, v) × q of the dynamics: one dual pass of the analytical derivatives per curving q_b.
+        for i in 0..nv {
+            ws.qd[i] = Dual64::from(x[iq + i]);
+            ws.vd[i] = Dual64::from(x[iv + i]);
+            ws.ad[i] = Dual64::from(x[ia + i]);
+        }
+        ws.fext_d.clear();
+        ws.fext_d.extend(ws.fext.iter().map(|w| ExternalWrench {
+            frame: w.frame,
+            wrench: Force {
+                lin: Vec3(w.wrench.lin.0.map(|c| Dual64::from(c.re))),
+                ang: Vec3(w.wrench.ang.0.map(|c| Dual64::from(c.re))),
+            },
+        }));
+        for (b, _) in &s.curving {
+            let b = *b;
+            ws.qd[b].eps = 1.0;
+            ws.analytical.compute(model, &ws.qd, &ws.vd, &ws.ad, &ws.fext_d);
+            ws.qd[b].eps = 0.0;
+            let row = &mut ws.dyn_second[b * (nq + nv)..(b + 1) * (nq + nv)];
+            for (a, out) in row.iter_mut().enumerate() {
+                let col = if a < nq { ws.analytical.dtau_dq.column(a) } else { ws.analytical.dtau_dv.column(a - nq) };
+                *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
+            }
+        }
         for &(a, b) in &s.qv_pairs {
             if a >= nq && b >= nq {
                 let (i, j) = (a - nq, b - nq);
@@ -320,23 +359,20 @@ impl Inputs<'_> {
                 k += 1;
                 continue;
             }
-            seed(&mut ws.q, &mut ws.v, nq, a, |d| d.eps1 = 1.0);
-            seed(&mut ws.q, &mut ws.v, nq, b, |d| d.eps2 = 1.0);
-            let tau = rnea(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a, &ws.fext);
-            let mut phi = 0.0;
-            for (t, &lam) in tau.iter().zip(lambda_dyn) {
-                phi += lam * t.eps1eps2;
-            }
+            // b < nq here (a ≥ b and the v × v pairs are done).
+            let mut phi = ws.dyn_second[b * (nq + nv) + a];
             if rows.n_kinematic > 0 {
+                seed(&mut ws.q, &mut ws.v, nq, a, |d| d.eps1 = 1.0);
+                seed(&mut ws.q, &mut ws.v, nq, b, |d| d.eps2 = 1.0);
                 ws.kin.clear();
-                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, true, &mut ws.kin, None);
+                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, false, &mut ws.kin, None);
                 debug_assert_eq!(ws.kin.len(), rows.n_kinematic);
                 for (r, &lam) in ws.kin.iter().zip(lambda_kin) {
                     phi += lam * r.eps1eps2;
                 }
+                seed(&mut ws.q, &mut ws.v, nq, a, |d| *d = HyperDual64::from(d.re));
+                seed(&mut ws.q, &mut ws.v, nq, b, |d| *d = HyperDual64::from(d.re));
             }
-            seed(&mut ws.q, &mut ws.v, nq, a, |d| *d = HyperDual64::from(d.re));
-            seed(&mut ws.q, &mut ws.v, nq, b, |d| *d = HyperDual64::from(d.re));
             vals[k] = phi;
             k += 1;
         }
