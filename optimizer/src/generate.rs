@@ -42,8 +42,16 @@ pub fn solve<'p>(
         // Read artifacts are validated; one built in memory may not be, and
         // resampling relies on its structure (knots covering every domain).
         art.validate().map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
-        nlp.x0 = if same_transcription(&nlp.layout, art) {
+        let same_model = art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes());
+        nlp.x0 = if same_transcription(&nlp.layout, art) && same_model {
             warm_start_from(&nlp.layout, art)?
+        } else if same_transcription(&nlp.layout, art) {
+            if !quiet {
+                eprintln!(
+                    "exo-opt: warm start retargeted from the artifact's model (another patient) to the problem's"
+                );
+            }
+            warm_start_retargeted(problem, &nlp.layout, art)?
         } else {
             let (x, resampled) = warm_start_resampled(problem, &nlp.layout, &nlp.x0, art);
             if !quiet {
@@ -76,13 +84,22 @@ pub fn solve<'p>(
         );
     }
     let mut settings = problem.ipopt.clone();
-    if warm_start.is_some_and(|art| same_transcription(&nlp.layout, art)) {
-        // Start the barrier near convergence and leave the warm start where
-        // it is (Ipopt's defaults push it 1 % into the interior and restart
-        // μ at 0.1, which undoes most of the warm start); options given in
-        // the problem file win. A resampled warm start (another gait) is
-        // not near convergence and starts with the problem's settings.
-        for (name, value) in [("mu_init", 1e-5), ("bound_push", 1e-6), ("bound_frac", 1e-6)] {
+    let same_model = |art: &exo_model::artifact::Artifact| {
+        art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes())
+    };
+    // Start the barrier near convergence and leave the warm start where it is (Ipopt's defaults
+    // push it 1 % into the interior and restart μ at 0.1, which undoes most of the warm start):
+    // μ₀ = 1e-5 for the same model's gait; for another patient's, retargeted
+    // (`warm_start_retargeted`), which is near but not at the new optimum, μ₀ = 1e-2 (measured,
+    // docs/gait-generation.md, "Another patient"). Options given in the problem file win. A
+    // resampled warm start (another gait) starts with the problem's settings.
+    let near = match warm_start {
+        Some(art) if same_transcription(&nlp.layout, art) && same_model(art) => Some((1e-5, 1e-6)),
+        Some(art) if same_transcription(&nlp.layout, art) => Some((1e-2, 1e-5)),
+        _ => None,
+    };
+    if let Some((mu, push)) = near {
+        for (name, value) in [("mu_init", mu), ("bound_push", push), ("bound_frac", push)] {
             settings.options.entry(name.to_owned()).or_insert(crate::ipopt::OptionValue::Num(value));
         }
     }
@@ -362,6 +379,67 @@ pub fn warm_start_from(
         for (c, w) in k.wrenches.iter().enumerate() {
             x[layout.wrench(p, c)..layout.wrench(p, c) + 6].copy_from_slice(w);
         }
+    }
+    Ok(x)
+}
+
+/// A warm start from another patient's gait of the same transcription (re-tailoring): each
+/// knot's feet keep the poses they have in the artifact's own model, the base keeps its
+/// horizontal position and orientation, and the new model's base height and joints reach those
+/// feet by inverse kinematics; velocities and accelerations by finite differences of that
+/// motion; the wrenches scaled by the ratio of the two models' masses; the torques by the new
+/// model's RNEA. Fails when the artifact's model is unreadable or lacks a foot frame.
+pub fn warm_start_retargeted(
+    problem: &Problem,
+    layout: &crate::collocation::Layout,
+    art: &exo_model::artifact::Artifact,
+) -> anyhow::Result<Vec<f64>> {
+    use exo_model::spatial::{Force, Vec3};
+    use exo_model::{Data, ExternalWrench, forward_kinematics, frame_placement, rnea};
+    let mut x = warm_start_from(layout, art)?;
+    let old = exo_model::parse_urdf(&art.model_urdf, "the warm start's model", exo_model::BaseKind::Floating)
+        .map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
+    let model = &problem.model;
+    let old_frames: Vec<usize> = problem
+        .feet
+        .iter()
+        .map(|f| {
+            let name = &model.frames[f.frame].name;
+            old.frame_id(name).ok_or_else(|| anyhow::anyhow!("warm start: its model has no foot frame `{name}`"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let (nq, nv) = (layout.nq, layout.nv);
+    let mut old_data = Data::new(&old);
+    let mut data = Data::new(model);
+    let cols: Vec<usize> = std::iter::once(2).chain(model.actuated().map(|j| j.idx)).collect();
+    let mut qs = Vec::with_capacity(layout.points.len());
+    for p in 0..layout.points.len() {
+        let mut q = x[layout.q(p)..layout.q(p) + nq].to_vec();
+        forward_kinematics(&old, &mut old_data, &q);
+        let targets: Vec<_> = old_frames.iter().map(|&f| frame_placement(&old, &old_data, f)).collect();
+        crate::guess::feet_ik(problem, &mut data, &mut q, &cols, &targets);
+        qs.push(q);
+    }
+    let vs = crate::guess::time_derivative(layout, &qs);
+    let accs = crate::guess::time_derivative(layout, &vs);
+    let ratio = model.mass / old.mass;
+    for (p, pt) in layout.points.iter().enumerate() {
+        let mut fext = Vec::with_capacity(pt.frames.len());
+        for (k, &frame) in pt.frames.iter().enumerate() {
+            let w = &mut x[layout.wrench(p, k)..layout.wrench(p, k) + 6];
+            w.iter_mut().for_each(|c| *c *= ratio);
+            fext.push(ExternalWrench {
+                frame,
+                wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
+            });
+        }
+        let tau = rnea(model, &mut data, &qs[p], &vs[p], &accs[p], &fext);
+        for i in 0..layout.nu {
+            x[layout.tau(p) + i] = tau[6 + i];
+        }
+        x[layout.q(p)..layout.q(p) + nq].copy_from_slice(&qs[p]);
+        x[layout.v(p)..layout.v(p) + nv].copy_from_slice(&vs[p]);
+        x[layout.a(p)..layout.a(p) + nv].copy_from_slice(&accs[p]);
     }
     Ok(x)
 }

@@ -7,7 +7,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use exo_model::spatial::{Force, Vec3};
+use exo_model::spatial::{Force, Mat3, Transform, Vec3};
 use exo_model::{Data, ExternalWrench, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement, rnea};
 
 use crate::collocation::Layout;
@@ -92,6 +92,74 @@ fn foot_targets(problem: &Problem, layout: &Layout, p: usize) -> Vec<FootTarget>
 }
 
 /// Physical variable vector of the guess (bounds are applied by the caller).
+/// Moves the coordinates `cols` of `q` (damped least squares, at most 30
+/// steps) until every foot of the problem has its pose in `targets`.
+pub(crate) fn feet_ik(
+    problem: &Problem,
+    data: &mut Data<f64>,
+    q: &mut [f64],
+    cols: &[usize],
+    targets: &[Transform<f64>],
+) {
+    let model = &problem.model;
+    for _ in 0..30 {
+        forward_kinematics(model, data, q);
+        let mut r = DVector::zeros(6 * problem.feet.len());
+        let mut jm = DMatrix::zeros(6 * problem.feet.len(), cols.len());
+        for (f, foot) in problem.feet.iter().enumerate() {
+            let x = frame_placement(model, data, foot.frame);
+            for k in 0..3 {
+                r[6 * f + k] = x.trans.0[k] - targets[f].trans.0[k];
+            }
+            // Orientation error: the skew part of R R_targetᵀ.
+            let e = x.rot.mul_mat(&targets[f].rot.transpose()).0;
+            r[6 * f + 3] = 0.5 * (e[2][1] - e[1][2]);
+            r[6 * f + 4] = 0.5 * (e[0][2] - e[2][0]);
+            r[6 * f + 5] = 0.5 * (e[1][0] - e[0][1]);
+            let j = frame_jacobian(model, data, foot.frame, ReferenceFrame::LocalWorldAligned);
+            for row in 0..6 {
+                for (c, &col) in cols.iter().enumerate() {
+                    jm[(6 * f + row, c)] = j[(row, col)];
+                }
+            }
+        }
+        if r.amax() < 1e-10 {
+            break;
+        }
+        // Damped least squares.
+        let jt = jm.transpose();
+        let mut h = &jt * &jm;
+        for i in 0..cols.len() {
+            h[(i, i)] += 1e-8;
+        }
+        let Some(dq) = h.cholesky().map(|c| c.solve(&(&jt * &r))) else { break };
+        for (c, &col) in cols.iter().enumerate() {
+            q[col] -= dq[c];
+        }
+    }
+}
+
+/// Time derivative of per-point values by finite differences over distinct
+/// times (central inside a domain sequence, one-sided at the ends).
+pub(crate) fn time_derivative(layout: &Layout, xs: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let np = layout.points.len();
+    (0..np)
+        .map(|p| {
+            let t = layout.points[p].t;
+            let prev = (0..p).rev().find(|&k| layout.points[k].t < t - 1e-9);
+            let next = (p + 1..np).find(|&k| layout.points[k].t > t + 1e-9);
+            let (i, j) = match (prev, next) {
+                (Some(i), Some(j)) => (i, j),
+                (None, Some(j)) => (p, j),
+                (Some(i), None) => (i, p),
+                (None, None) => (p, p),
+            };
+            let dt = layout.points[j].t - layout.points[i].t;
+            (0..xs[p].len()).map(|k| if dt > 0.0 { (xs[j][k] - xs[i][k]) / dt } else { 0.0 }).collect()
+        })
+        .collect()
+}
+
 pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
     let model = &problem.model;
     let mut data = Data::new(model);
@@ -115,66 +183,19 @@ pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
             [s] => 0.6 * problem.feet[*s].lane_y * (std::f64::consts::PI * tau).sin(),
             _ => 0.0,
         };
-        for _ in 0..30 {
-            forward_kinematics(model, &mut data, &q);
-            let mut r = DVector::zeros(6 * problem.feet.len());
-            let mut jm = DMatrix::zeros(6 * problem.feet.len(), cols.len());
-            for (f, foot) in problem.feet.iter().enumerate() {
-                let x = frame_placement(model, &data, foot.frame);
-                for k in 0..3 {
-                    r[6 * f + k] = x.trans.0[k] - targets[f].origin[k];
-                }
-                // Orientation error: the skew part of R R_targetᵀ, with the
-                // target pitched toe-up (a rotation by −pitch about y).
-                let (c, sn) = (targets[f].pitch.cos(), targets[f].pitch.sin());
-                let target = exo_model::spatial::Mat3([[c, 0.0, -sn], [0.0, 1.0, 0.0], [sn, 0.0, c]]);
-                let e = x.rot.mul_mat(&target.transpose()).0;
-                r[6 * f + 3] = 0.5 * (e[2][1] - e[1][2]);
-                r[6 * f + 4] = 0.5 * (e[0][2] - e[2][0]);
-                r[6 * f + 5] = 0.5 * (e[1][0] - e[0][1]);
-                let j = frame_jacobian(model, &mut data, foot.frame, ReferenceFrame::LocalWorldAligned);
-                for row in 0..6 {
-                    for (c, &col) in cols.iter().enumerate() {
-                        jm[(6 * f + row, c)] = j[(row, col)];
-                    }
-                }
-            }
-            if r.amax() < 1e-10 {
-                break;
-            }
-            // Damped least squares.
-            let jt = jm.transpose();
-            let mut h = &jt * &jm;
-            for i in 0..cols.len() {
-                h[(i, i)] += 1e-8;
-            }
-            let Some(dq) = h.cholesky().map(|c| c.solve(&(&jt * &r))) else { break };
-            for (c, &col) in cols.iter().enumerate() {
-                q[col] -= dq[c];
-            }
-        }
+        let poses: Vec<Transform<f64>> = targets
+            .iter()
+            .map(|t| {
+                // The target pitched toe-up (a rotation by −pitch about y).
+                let (c, sn) = (t.pitch.cos(), t.pitch.sin());
+                Transform { rot: Mat3([[c, 0.0, -sn], [0.0, 1.0, 0.0], [sn, 0.0, c]]), trans: Vec3(t.origin) }
+            })
+            .collect();
+        feet_ik(problem, &mut data, &mut q, &cols, &poses);
         qs.push(q.clone());
     }
-    // Finite differences over distinct times.
-    let deriv = |xs: &[Vec<f64>]| -> Vec<Vec<f64>> {
-        (0..np)
-            .map(|p| {
-                let t = layout.points[p].t;
-                let prev = (0..p).rev().find(|&k| layout.points[k].t < t - 1e-9);
-                let next = (p + 1..np).find(|&k| layout.points[k].t > t + 1e-9);
-                let (i, j) = match (prev, next) {
-                    (Some(i), Some(j)) => (i, j),
-                    (None, Some(j)) => (p, j),
-                    (Some(i), None) => (i, p),
-                    (None, None) => (p, p),
-                };
-                let dt = layout.points[j].t - layout.points[i].t;
-                (0..xs[p].len()).map(|k| if dt > 0.0 { (xs[j][k] - xs[i][k]) / dt } else { 0.0 }).collect()
-            })
-            .collect()
-    };
-    let vs = deriv(&qs);
-    let accs = deriv(&vs);
+    let vs = time_derivative(layout, &qs);
+    let accs = time_derivative(layout, &vs);
     let weight = model.mass * exo_model::model::STANDARD_GRAVITY;
     let mut x = vec![0.0; layout.n];
     for p in 0..np {

@@ -25,18 +25,24 @@ enum Command {
     /// Build the patient-tailored model (`model PATIENT.toml -o DIR`) or
     /// inspect a URDF (`model info URDF`).
     Model(ModelArgs),
-    /// Solve a walking problem from scratch and write its artifact.
+    /// Solve a walking problem and write its artifact.
     Generate {
         /// Problem description (TOML).
         problem: PathBuf,
-        /// Output artifact (default generated/<problem name>.bin).
+        /// Output artifact (default generated/<problem name>.bin, or
+        /// generated/<problem name>-<patient name>.bin with --patient).
         #[arg(short, long)]
         output: Option<PathBuf>,
         /// Start from an artifact: its knots when it has the same transcription,
         /// else its domains resampled by name (e.g. the flat-foot gait for the
-        /// foot-rolling problem).
+        /// foot-rolling problem). With --patient it may be another patient's gait.
         #[arg(long)]
         warm_start: Option<PathBuf>,
+        /// Solve for this patient (e.g. problems/atalante/patient_short.toml):
+        /// the patient-tailored model is built as `exo-opt model` builds it,
+        /// replaces the problem's model, and is embedded in the artifact.
+        #[arg(long)]
+        patient: Option<PathBuf>,
     },
     /// Solve a walking problem from scratch RUNS times, without writing an
     /// artifact, and print the solve time, the iteration count and where
@@ -118,9 +124,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::Generate { problem, output, warm_start } => {
-            let pb = exo_opt::problem::Problem::load(&problem)?;
+        Command::Generate { problem, output, warm_start, patient } => {
+            let (pb, patient_name) = match &patient {
+                None => (exo_opt::problem::Problem::load(&problem)?, None),
+                Some(file) => {
+                    let (pb, name) = exo_opt::problem::Problem::for_patient(&problem, file)?;
+                    eprintln!(
+                        "exo-opt: solving for patient {name} ({:.1} kg with the exoskeleton), built from {}",
+                        pb.model.mass,
+                        file.display()
+                    );
+                    (pb, Some(name))
+                }
+            };
+            // Another patient's gait is a valid start for this one: only its own model is checked.
             let start = match &warm_start {
+                Some(path) if patient.is_some() => Some(exo_model::artifact::Artifact::read(path)?),
                 Some(path) => Some(exo_model::artifact::Artifact::read_for_model(path, pb.urdf_text.as_bytes())?),
                 None => None,
             };
@@ -164,7 +183,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 problem.display(),
                 g.solution.status
             );
-            let output = output.unwrap_or_else(|| PathBuf::from("generated").join(format!("{}.bin", pb.spec.name)));
+            let output = output.unwrap_or_else(|| {
+                let name = match &patient_name {
+                    Some(p) => format!("{}-{p}.bin", pb.spec.name),
+                    None => format!("{}.bin", pb.spec.name),
+                };
+                PathBuf::from("generated").join(name)
+            });
             if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
             }

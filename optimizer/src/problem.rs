@@ -360,6 +360,19 @@ impl Problem {
         Self::from_spec(spec, text, urdf_text, path, &urdf_path)
     }
 
+    /// The problem at `path` solved for the patient described at `patient`
+    /// (`exo-opt generate --patient`): the patient-tailored model is built as
+    /// `exo-opt model` builds it ([`exo_model::patient`]) and replaces the
+    /// problem's `model`. Returns the problem and the model's name.
+    pub fn for_patient(path: &Path, patient: &Path) -> anyhow::Result<(Problem, String)> {
+        let (spec, exo) = exo_model::patient::load_patient(patient)?;
+        let built = exo_model::patient::build_urdfs(&spec, &exo)?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ProblemError::Io { path: path.display().to_string(), source })?;
+        let label = patient.with_file_name(format!("{}.urdf", built.name));
+        Ok((Self::from_texts(text, built.full_urdf, path, &label)?, built.name))
+    }
+
     /// A problem from its text and its model's URDF text, e.g. both
     /// embedded in an artifact; `path` and `urdf_path` name them in errors.
     pub fn from_texts(text: String, urdf_text: String, path: &Path, urdf_path: &Path) -> Result<Problem, ProblemError> {

@@ -118,3 +118,28 @@ fn artifact_commands_name_a_missing_or_bad_file() {
     fails_with(&["generate", toml.to_str().unwrap()], toml.to_str().unwrap());
     std::fs::remove_file(&toml).ok();
 }
+
+/// `generate --patient`: a missing patient file, a patient the exoskeleton does not fit, and a
+/// missing warm start are refused before any solve, naming the file or the field.
+#[test]
+fn generate_for_a_patient_refuses_bad_patients_and_warm_starts() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let problem = root.join("problems/flatfoot.toml");
+    let problem = problem.to_str().unwrap();
+    fails_with(&["generate", problem, "--patient", "/nonexistent/patient.toml"], "/nonexistent/patient.toml");
+    let dir = std::env::temp_dir().join(format!("exo-opt-patient-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(root.join("problems/atalante/exoskeleton.toml"), dir.join("exoskeleton.toml")).unwrap();
+    let giant = std::fs::read_to_string(root.join("problems/atalante/patient_tall.toml"))
+        .unwrap()
+        .replace("height = 1.88", "height = 2.10");
+    std::fs::write(dir.join("giant.toml"), giant).unwrap();
+    let giant = dir.join("giant.toml");
+    fails_with(&["generate", problem, "--patient", giant.to_str().unwrap()], "patient_height_range");
+    let short = root.join("problems/atalante/patient_short.toml");
+    fails_with(
+        &["generate", problem, "--patient", short.to_str().unwrap(), "--warm-start", "/nonexistent/gait.bin"],
+        "/nonexistent/gait.bin",
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

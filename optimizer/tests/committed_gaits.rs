@@ -58,3 +58,44 @@ fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
 fn committed_footrolling_is_feasible_and_regenerates_with_the_same_objective() {
     regenerates("footrolling");
 }
+
+/// Re-tailoring (`exo-opt generate problems/flatfoot.toml --patient P --warm-start
+/// generated/flatfoot.bin`): the committed gait of each shipped patient embeds that patient's
+/// model, passes the independent check, and is found again from the default patient's gait,
+/// retargeted to the new model, with the same objective and knots.
+fn retailors(patient: &str) {
+    let (problem, name) = Problem::for_patient(
+        &root().join("problems/flatfoot.toml"),
+        &root().join(format!("problems/atalante/{patient}.toml")),
+    )
+    .unwrap();
+    let committed =
+        Artifact::read_for_model(root().join(format!("generated/flatfoot-{name}.bin")), problem.urdf_text.as_bytes())
+            .unwrap_or_else(|e| panic!("generated/flatfoot-{name}.bin is not the gait of {patient}.toml's model: {e}"));
+    let report = check(&committed, &CheckSettings::default()).unwrap();
+    assert!(report.feasible, "{}", report.to_text());
+    let default = Artifact::read(root().join("generated/flatfoot.bin")).unwrap();
+    assert_ne!(default.header.model_hash, committed.header.model_hash, "another patient's model");
+    let (g, nlp) = solve(&problem, Some(&default), true).unwrap();
+    assert!(g.solution.status.is_success(), "{}", g.solution.status);
+    let fresh = build_artifact(&nlp, &g.solution.x, &g);
+    let (a, b) = (fresh.header.objective, committed.header.objective);
+    assert!((a - b).abs() <= OBJECTIVE_RTOL * b.abs(), "objective {a} regenerated, {b} committed");
+    let worst_q = fresh
+        .knots
+        .iter()
+        .zip(&committed.knots)
+        .flat_map(|(x, y)| x.q.iter().zip(&y.q).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst_q < 1e-3, "largest joint or base coordinate difference {worst_q}");
+}
+
+#[test]
+fn the_short_patients_gait_is_feasible_and_retailors_from_the_default_gait() {
+    retailors("patient_short");
+}
+
+#[test]
+fn the_tall_patients_gait_is_feasible_and_retailors_from_the_default_gait() {
+    retailors("patient_tall");
+}

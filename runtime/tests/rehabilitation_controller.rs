@@ -457,3 +457,18 @@ fn double_support_virtual_guides_allocate_nothing() {
     assert!(rh.double_supports().len() >= 5, "{} double supports", rh.double_supports().len());
     assert!(rh.double_supports().iter().all(|d| d.guided), "{:?}", rh.double_supports());
 }
+
+/// The gaits re-tailored for the two shipped patients (`exo-opt generate --patient`, a 132 kg
+/// and a 168 kg patient + exoskeleton against the default 155 kg) walk 10 s with every
+/// controller and the nominal patient, from the model embedded in their artifacts.
+#[test]
+fn the_retailored_patients_gaits_walk_with_every_controller() {
+    for gait in ["flatfoot-atalante_patient_short", "flatfoot-atalante_patient_tall"] {
+        for kind in [ControllerKind::Passive, ControllerKind::Tr, ControllerKind::Op] {
+            let s = run_with(kind, gait, "").unwrap();
+            assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{gait} {kind:?}: {s:?}");
+            assert!(s.steps >= 8, "{gait} {kind:?}: {} steps", s.steps);
+            assert!(s.max_com_error_m < 0.02, "{gait} {kind:?}: CoM error {} m", s.max_com_error_m);
+        }
+    }
+}
