@@ -21,8 +21,9 @@ use num_dual::Dual64;
 
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
-    Data, ExternalWrench, ReferenceFrame, RneaDerivatives, Scalar, center_of_mass, forward_kinematics_acceleration,
-    forward_kinematics_velocity, frame_classical_acceleration, frame_jacobian, frame_placement, frame_velocity, rnea,
+    AnalyticalRneaDerivatives, Data, ExternalWrench, ReferenceFrame, Scalar, center_of_mass,
+    forward_kinematics_acceleration, forward_kinematics_velocity, frame_classical_acceleration, frame_jacobian,
+    frame_placement, frame_velocity, rnea,
 };
 
 mod hessian;
@@ -113,7 +114,7 @@ pub struct Transcription<'p> {
     pub layout: Layout,
     data: Data<f64>,
     dual: Data<Dual64>,
-    derivatives: RneaDerivatives,
+    derivatives: AnalyticalRneaDerivatives,
     fext: Vec<ExternalWrench<f64>>,
     /// Row bounds and families.
     pub rows: Vec<(f64, f64, Family)>,
@@ -153,7 +154,7 @@ impl<'p> Transcription<'p> {
             problem,
             data: Data::new(model),
             dual: Data::new(model),
-            derivatives: RneaDerivatives::new(model, 2),
+            derivatives: AnalyticalRneaDerivatives::new(model),
             fext: Vec::with_capacity(2),
             rows: Vec::new(),
             x_l: vec![-INF; layout.n],
