@@ -32,14 +32,19 @@ fn regenerates(name: &str) {
     let report = check(&committed, &CheckSettings::default()).unwrap();
     assert!(report.feasible, "{}", report.to_text());
 
-    let (g, nlp) = solve(&problem, None, true).unwrap();
+    solves_again(&problem, None, &committed);
+}
+
+/// Solves `problem` (from `start` when given) and checks the fresh gait is feasible and is the
+/// committed one: the same objective and, not only the same cost, the same knots.
+fn solves_again(problem: &Problem, start: Option<&Artifact>, committed: &Artifact) {
+    let (g, nlp) = solve(problem, start, true).unwrap();
     assert!(g.solution.status.is_success(), "{}", g.solution.status);
     let fresh = build_artifact(&nlp, &g.solution.x, &g);
     let report = check(&fresh, &CheckSettings::default()).unwrap();
     assert!(report.feasible, "{}", report.to_text());
     let (a, b) = (fresh.header.objective, committed.header.objective);
     assert!((a - b).abs() <= OBJECTIVE_RTOL * b.abs(), "objective {a} regenerated, {b} committed");
-    // Same gait, not only the same cost: the knots agree.
     let worst_q = fresh
         .knots
         .iter()
@@ -76,18 +81,7 @@ fn retailors(patient: &str) {
     assert!(report.feasible, "{}", report.to_text());
     let default = Artifact::read(root().join("generated/flatfoot.bin")).unwrap();
     assert_ne!(default.header.model_hash, committed.header.model_hash, "another patient's model");
-    let (g, nlp) = solve(&problem, Some(&default), true).unwrap();
-    assert!(g.solution.status.is_success(), "{}", g.solution.status);
-    let fresh = build_artifact(&nlp, &g.solution.x, &g);
-    let (a, b) = (fresh.header.objective, committed.header.objective);
-    assert!((a - b).abs() <= OBJECTIVE_RTOL * b.abs(), "objective {a} regenerated, {b} committed");
-    let worst_q = fresh
-        .knots
-        .iter()
-        .zip(&committed.knots)
-        .flat_map(|(x, y)| x.q.iter().zip(&y.q).map(|(a, b)| (a - b).abs()))
-        .fold(0.0, f64::max);
-    assert!(worst_q < 1e-3, "largest joint or base coordinate difference {worst_q}");
+    solves_again(&problem, Some(&default), &committed);
 }
 
 #[test]
