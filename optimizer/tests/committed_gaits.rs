@@ -93,3 +93,31 @@ fn the_short_patients_gait_is_feasible_and_retailors_from_the_default_gait() {
 fn the_tall_patients_gait_is_feasible_and_retailors_from_the_default_gait() {
     retailors("patient_tall");
 }
+
+/// Free durations (issue 16): the flat-foot problem with its three 1 s domains free in
+/// [0.8, 1.2] s converges (`Solve_Succeeded`, measured 36–44 iterations) within 100 iterations,
+/// to a feasible gait whose durations moved off their nominal values and whose cost is below
+/// the fixed-duration optimum (a larger feasible set).
+#[test]
+fn flatfoot_with_free_durations_converges_within_100_iterations() {
+    let path = root().join("problems/flatfoot.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.matches("\nduration = 1.0\n").count(), 3, "three 1 s domains in problems/flatfoot.toml");
+    let problem = Problem::parse(text.replace("\nduration = 1.0\n", "\nduration = [0.8, 1.2]\n"), &path).unwrap();
+    let (g, nlp) = solve(&problem, None, true).unwrap();
+    assert!(g.solution.status.is_success(), "{}", g.solution.status);
+    assert!(g.solution.info.iterations <= 100, "{} iterations", g.solution.info.iterations);
+    let fresh = build_artifact(&nlp, &g.solution.x, &g);
+    let report = check(&fresh, &CheckSettings::default()).unwrap();
+    assert!(report.feasible, "{}", report.to_text());
+    let free: Vec<f64> = fresh.domains.iter().map(|d| d.duration).filter(|d| (d - 0.5).abs() > 1e-9).collect();
+    assert_eq!(free.len(), 3, "{:?}", fresh.domains.iter().map(|d| d.duration).collect::<Vec<_>>());
+    assert!(free.iter().all(|d| (0.8 - 1e-9..=1.2 + 1e-9).contains(d)), "{free:?}");
+    assert!(free.iter().any(|d| (d - 1.0).abs() > 1e-3), "the durations stayed nominal: {free:?}");
+    let fixed = Artifact::read(root().join("generated/flatfoot.bin")).unwrap().header.objective;
+    assert!(
+        fresh.header.objective < fixed,
+        "objective {} against {fixed} with fixed durations",
+        fresh.header.objective
+    );
+}
