@@ -84,6 +84,11 @@ pub fn solve<'p>(
         );
     }
     let mut settings = problem.ipopt.clone();
+    // MUMPS's fill-reducing ordering: QAMD (6) instead of its automatic choice (7). Measured on
+    // both committed gaits, it halves Ipopt's time per iteration on the foot-rolling KKT systems
+    // and takes fewer inertia corrections (docs/ipopt.md, "The KKT solve"). The problem file's
+    // `[ipopt] mumps_pivot_order` wins.
+    settings.options.entry("mumps_pivot_order".to_owned()).or_insert(crate::ipopt::OptionValue::Int(6));
     let same_model = |art: &exo_model::artifact::Artifact| {
         art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes())
     };
