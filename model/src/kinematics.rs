@@ -2,7 +2,7 @@
 //! body and frame, thesis (2.5).
 
 use crate::data::Data;
-use crate::model::{Axis, FrameId, Joint, JointKind, Model};
+use crate::model::{Axis, FrameId, Joint, JointId, JointKind, Model};
 use crate::scalar::Scalar;
 use crate::spatial::{Mat3, Motion, Transform, Vec3};
 
@@ -100,42 +100,84 @@ pub fn forward_kinematics<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S])
 
 /// Placements and body velocities (body coordinates).
 pub fn forward_kinematics_velocity<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], v: &[S]) {
-    for (i, joint) in model.joints.iter().enumerate() {
-        let x = joint_placement(joint, q[joint.idx]);
-        data.li_x_i[i] = x;
-        let vj = subspace_times(joint, v[joint.idx]);
-        match joint.parent {
-            Some(p) => {
-                data.o_x_i[i] = data.o_x_i[p].compose(&x);
-                data.v[i] = x.act_inv_motion(&data.v[p]) + vj;
-            }
-            None => {
-                data.o_x_i[i] = x;
-                data.v[i] = vj;
-            }
+    for i in 0..model.joints.len() {
+        velocity_step(model, data, q, v, i);
+    }
+}
+
+/// [`forward_kinematics_velocity`] of the listed joints only (in topological order), the others
+/// left as they are in `data`: after a change of `q` or `v` at some joints, the list must hold
+/// every joint below them (their subtrees), and `data` the others' values.
+pub fn forward_kinematics_velocity_of<S: Scalar>(
+    model: &Model,
+    data: &mut Data<S>,
+    q: &[S],
+    v: &[S],
+    joints: &[JointId],
+) {
+    for &i in joints {
+        velocity_step(model, data, q, v, i);
+    }
+}
+
+#[inline(always)]
+fn velocity_step<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], v: &[S], i: JointId) {
+    let joint = &model.joints[i];
+    let x = joint_placement(joint, q[joint.idx]);
+    data.li_x_i[i] = x;
+    let vj = subspace_times(joint, v[joint.idx]);
+    match joint.parent {
+        Some(p) => {
+            data.o_x_i[i] = data.o_x_i[p].compose(&x);
+            data.v[i] = x.act_inv_motion(&data.v[p]) + vj;
+        }
+        None => {
+            data.o_x_i[i] = x;
+            data.v[i] = vj;
         }
     }
 }
 
 /// Placements, body velocities and body accelerations (no gravity).
 pub fn forward_kinematics_acceleration<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], v: &[S], a: &[S]) {
-    for (i, joint) in model.joints.iter().enumerate() {
-        let x = joint_placement(joint, q[joint.idx]);
-        data.li_x_i[i] = x;
-        let vj = subspace_times(joint, v[joint.idx]);
-        let aj = subspace_times(joint, a[joint.idx]);
-        match joint.parent {
-            Some(p) => {
-                data.o_x_i[i] = data.o_x_i[p].compose(&x);
-                let vi = x.act_inv_motion(&data.v[p]) + vj;
-                data.a[i] = x.act_inv_motion(&data.a[p]) + aj + vi.cross_motion(&vj);
-                data.v[i] = vi;
-            }
-            None => {
-                data.o_x_i[i] = x;
-                data.v[i] = vj;
-                data.a[i] = aj;
-            }
+    for i in 0..model.joints.len() {
+        acceleration_step(model, data, q, v, a, i);
+    }
+}
+
+/// [`forward_kinematics_acceleration`] of the listed joints only, as
+/// [`forward_kinematics_velocity_of`].
+pub fn forward_kinematics_acceleration_of<S: Scalar>(
+    model: &Model,
+    data: &mut Data<S>,
+    q: &[S],
+    v: &[S],
+    a: &[S],
+    joints: &[JointId],
+) {
+    for &i in joints {
+        acceleration_step(model, data, q, v, a, i);
+    }
+}
+
+#[inline(always)]
+fn acceleration_step<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], v: &[S], a: &[S], i: JointId) {
+    let joint = &model.joints[i];
+    let x = joint_placement(joint, q[joint.idx]);
+    data.li_x_i[i] = x;
+    let vj = subspace_times(joint, v[joint.idx]);
+    let aj = subspace_times(joint, a[joint.idx]);
+    match joint.parent {
+        Some(p) => {
+            data.o_x_i[i] = data.o_x_i[p].compose(&x);
+            let vi = x.act_inv_motion(&data.v[p]) + vj;
+            data.a[i] = x.act_inv_motion(&data.a[p]) + aj + vi.cross_motion(&vj);
+            data.v[i] = vi;
+        }
+        None => {
+            data.o_x_i[i] = x;
+            data.v[i] = vj;
+            data.a[i] = aj;
         }
     }
 }

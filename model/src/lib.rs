@@ -49,8 +49,9 @@ pub use error::ModelError;
 pub use forward_dynamics::{DynamicsError, forward_dynamics};
 pub use jacobian::{frame_jacobian, frame_jacobian_drift};
 pub use kinematics::{
-    ReferenceFrame, forward_kinematics, forward_kinematics_acceleration, forward_kinematics_velocity,
-    frame_classical_acceleration, frame_placement, frame_velocity,
+    ReferenceFrame, forward_kinematics, forward_kinematics_acceleration, forward_kinematics_acceleration_of,
+    forward_kinematics_velocity, forward_kinematics_velocity_of, frame_classical_acceleration, frame_placement,
+    frame_velocity,
 };
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};

@@ -43,11 +43,14 @@
 
 use num_dual::{Dual64, HyperDual64};
 
-use exo_model::spatial::{Force, Vec3};
+use exo_model::spatial::{Force, Motion, Transform, Vec3};
 use exo_model::{
     AnalyticalRneaDerivatives, Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar,
-    forward_kinematics_acceleration, forward_kinematics_velocity, frame_classical_acceleration, frame_velocity, rnea,
+    forward_kinematics_acceleration, forward_kinematics_acceleration_of, forward_kinematics_velocity,
+    forward_kinematics_velocity_of, frame_classical_acceleration, frame_velocity, rnea,
 };
+
+use super::KinematicsReady;
 
 use super::Transcription;
 use crate::collocation::Layout;
@@ -58,6 +61,10 @@ pub(super) struct HessianStructure {
     /// Coupled pairs of the local `(q, v)` vector (`q_i` is `i`, `v_i` is
     /// `nq + i`), with the first index ≥ the second.
     qv_pairs: Vec<(usize, usize)>,
+    /// Per pair, the joints whose placement or motion a seed on its two
+    /// coordinates moves (their subtrees, in topological order): the only
+    /// ones its hyper-dual kinematic pass recomputes (empty for v × v).
+    pair_joints: Vec<Vec<usize>>,
     /// For each coupled-pair list position of `(v_i, v_i)`: where the cost's
     /// velocity weight is added.
     v_diagonal: Vec<usize>,
@@ -110,6 +117,22 @@ impl HessianStructure {
                 qv_pairs.push((a, b));
             }
         }
+        let subtree = |i: usize| -> Vec<usize> {
+            (0..model.joints.len()).filter(|&k| model.supports[k].contains(&joint_of[i])).collect()
+        };
+        let pair_joints = qv_pairs
+            .iter()
+            .map(|&(a, b)| {
+                if a >= nq && b >= nq {
+                    return Vec::new();
+                }
+                let mut joints = subtree(a % nq);
+                joints.extend(subtree(b % nq));
+                joints.sort_unstable();
+                joints.dedup();
+                joints
+            })
+            .collect();
         let curving: Vec<(usize, Vec<usize>)> =
             (0..nq).filter(|&i| curves(i)).map(|i| (i, (0..nv).filter(|&k| coupled(i, k)).collect())).collect();
         let moves = model
@@ -124,6 +147,7 @@ impl HessianStructure {
         no_gravity.gravity = Vec3::zeros();
         let mut s = HessianStructure {
             qv_pairs,
+            pair_joints,
             v_diagonal,
             curving,
             no_gravity,
@@ -205,6 +229,11 @@ pub(super) struct HessianWorkspace {
     /// The analytical RNEA derivatives in `Dual64`, its inputs, and
     /// `λ_dynᵀ ∂²τ/∂x_a ∂q_b` at `[b (nq + nv) + a]`.
     analytical: AnalyticalRneaDerivatives<Dual64>,
+    /// Placements and motions of the point with no seed, restored after each pair.
+    base_li: Vec<Transform<HyperDual64>>,
+    base_o: Vec<Transform<HyperDual64>>,
+    base_v: Vec<Motion<HyperDual64>>,
+    base_a: Vec<Motion<HyperDual64>>,
     vd: Vec<Dual64>,
     ad: Vec<Dual64>,
     dyn_second: Vec<f64>,
@@ -231,6 +260,10 @@ impl HessianWorkspace {
             zero_r: vec![0.0; nv],
             q_unit: vec![0.0; nv],
             analytical: AnalyticalRneaDerivatives::new(model),
+            base_li: vec![Transform::identity(); model.joints.len()],
+            base_o: vec![Transform::identity(); model.joints.len()],
+            base_v: vec![Motion::zeros(); model.joints.len()],
+            base_a: vec![Motion::zeros(); model.joints.len()],
             vd: vec![Dual64::from(0.0); nv],
             ad: vec![Dual64::from(0.0); nv],
             dyn_second: vec![0.0; nv * 2 * nv],
@@ -343,7 +376,21 @@ impl Inputs<'_> {
                 *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
             }
         }
-        for &(a, b) in &s.qv_pairs {
+        // The kinematic rows' pairs: forward kinematics once with no seed, then per pair only the
+        // subtrees its seeds move, restored afterwards.
+        let accelerations = Transcription::acceleration_feet(pb, pt).next().is_some();
+        if rows.n_kinematic > 0 {
+            if accelerations {
+                forward_kinematics_acceleration(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a);
+            } else {
+                forward_kinematics_velocity(model, &mut ws.hyper, &ws.q, &ws.v);
+            }
+            ws.base_li.copy_from_slice(&ws.hyper.li_x_i);
+            ws.base_o.copy_from_slice(&ws.hyper.o_x_i);
+            ws.base_v.copy_from_slice(&ws.hyper.v);
+            ws.base_a.copy_from_slice(&ws.hyper.a);
+        }
+        for (pair, &(a, b)) in s.qv_pairs.iter().enumerate() {
             if a >= nq && b >= nq {
                 let (i, j) = (a - nq, b - nq);
                 vals[k] = if i == j {
@@ -364,14 +411,27 @@ impl Inputs<'_> {
             if rows.n_kinematic > 0 {
                 seed(&mut ws.q, &mut ws.v, nq, a, |d| d.eps1 = 1.0);
                 seed(&mut ws.q, &mut ws.v, nq, b, |d| d.eps2 = 1.0);
+                let joints = &s.pair_joints[pair];
+                if accelerations {
+                    forward_kinematics_acceleration_of(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a, joints);
+                } else {
+                    forward_kinematics_velocity_of(model, &mut ws.hyper, &ws.q, &ws.v, joints);
+                }
                 ws.kin.clear();
-                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, false, &mut ws.kin, None);
+                let ready = KinematicsReady::Complete;
+                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, ready, &mut ws.kin, None);
                 debug_assert_eq!(ws.kin.len(), rows.n_kinematic);
                 for (r, &lam) in ws.kin.iter().zip(lambda_kin) {
                     phi += lam * r.eps1eps2;
                 }
                 seed(&mut ws.q, &mut ws.v, nq, a, |d| *d = HyperDual64::from(d.re));
                 seed(&mut ws.q, &mut ws.v, nq, b, |d| *d = HyperDual64::from(d.re));
+                for &j in joints {
+                    ws.hyper.li_x_i[j] = ws.base_li[j];
+                    ws.hyper.o_x_i[j] = ws.base_o[j];
+                    ws.hyper.v[j] = ws.base_v[j];
+                    ws.hyper.a[j] = ws.base_a[j];
+                }
             }
             vals[k] = phi;
             k += 1;

@@ -22,8 +22,9 @@ use num_dual::Dual64;
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
     AnalyticalRneaDerivatives, Data, ExternalWrench, ReferenceFrame, Scalar, center_of_mass,
-    forward_kinematics_acceleration, forward_kinematics_velocity, frame_classical_acceleration, frame_jacobian,
-    frame_placement, frame_velocity, rnea,
+    forward_kinematics_acceleration, forward_kinematics_acceleration_of, forward_kinematics_velocity,
+    forward_kinematics_velocity_of, frame_classical_acceleration, frame_jacobian, frame_placement, frame_velocity,
+    rnea,
 };
 
 mod hessian;
@@ -108,6 +109,15 @@ impl Emit<'_> {
     }
 }
 
+/// What `data` already holds when the kinematic rows are evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum KinematicsReady {
+    /// Placements and body velocities (RNEA ran); accelerations still to do if a row needs them.
+    Velocities,
+    /// Everything the rows read (placements, velocities and, if needed, accelerations).
+    Complete,
+}
+
 /// The NLP of a walking problem.
 pub struct Transcription<'p> {
     pub problem: &'p Problem,
@@ -125,6 +135,14 @@ pub struct Transcription<'p> {
     kin: Vec<f64>,
     kin_d: Vec<Dual64>,
     kin_jac: Vec<f64>,
+    /// Per coordinate, the joints a seed on it moves (its joint's subtree, in topological
+    /// order): the only ones a dual kinematic pass along it recomputes.
+    subtrees: Vec<Vec<usize>>,
+    /// Placements and motions of the point with no seed, restored after each direction.
+    base_li: Vec<exo_model::spatial::Transform<Dual64>>,
+    base_o: Vec<exo_model::spatial::Transform<Dual64>>,
+    base_v: Vec<exo_model::spatial::Motion<Dual64>>,
+    base_a: Vec<exo_model::spatial::Motion<Dual64>>,
     /// Variable scaling: Ipopt sees `x / scale` (forces in units of the
     /// weight, torques in units of 100 N m), so that its steps and its
     /// quasi-Newton updates treat all variables alike.
@@ -155,6 +173,19 @@ impl<'p> Transcription<'p> {
             data: Data::new(model),
             dual: Data::new(model),
             derivatives: AnalyticalRneaDerivatives::new(model),
+            subtrees: {
+                let mut joint_of = vec![0; model.nv()];
+                for (j, joint) in model.joints.iter().enumerate() {
+                    joint_of[joint.idx] = j;
+                }
+                (0..model.nv())
+                    .map(|c| (0..model.joints.len()).filter(|&k| model.supports[k].contains(&joint_of[c])).collect())
+                    .collect()
+            },
+            base_li: vec![exo_model::spatial::Transform::identity(); model.joints.len()],
+            base_o: vec![exo_model::spatial::Transform::identity(); model.joints.len()],
+            base_v: vec![exo_model::spatial::Motion::zeros(); model.joints.len()],
+            base_a: vec![exo_model::spatial::Motion::zeros(); model.joints.len()],
             fext: Vec::with_capacity(2),
             rows: Vec::new(),
             x_l: vec![-INF; layout.n],
@@ -311,7 +342,7 @@ impl<'p> Transcription<'p> {
         q: &[S],
         v: &[S],
         a: &[S],
-        velocities_ready: bool,
+        ready: KinematicsReady,
         out: &mut Vec<S>,
         mut meta: Option<&mut Vec<(f64, f64, Family)>>,
     ) {
@@ -324,10 +355,11 @@ impl<'p> Transcription<'p> {
                 m.push((lo, hi, f));
             }
         };
-        if Self::acceleration_feet(problem, pt).next().is_some() {
-            forward_kinematics_acceleration(model, data, q, v, a);
-        } else if !velocities_ready {
-            forward_kinematics_velocity(model, data, q, v);
+        let accelerations = Self::acceleration_feet(problem, pt).next().is_some();
+        match ready {
+            KinematicsReady::Complete => {}
+            _ if accelerations => forward_kinematics_acceleration(model, data, q, v, a),
+            KinematicsReady::Velocities => {}
         }
         let (contact_rows, landing_rows) = Self::kinematic_row_set(problem, pt);
         // Contact feet on their footprint, flat and at rest, at the mesh
@@ -592,7 +624,18 @@ impl<'p> Transcription<'p> {
             let mut kin = std::mem::take(&mut self.kin);
             kin.clear();
             let mut meta = Vec::new();
-            Self::kinematic_rows(pb, l, p, &mut self.data, q, v, a, true, &mut kin, want_meta.then_some(&mut meta));
+            Self::kinematic_rows(
+                pb,
+                l,
+                p,
+                &mut self.data,
+                q,
+                v,
+                a,
+                KinematicsReady::Velocities,
+                &mut kin,
+                want_meta.then_some(&mut meta),
+            );
             let k0 = e.row;
             let n_acc = Self::acceleration_row_count(pb, pt);
             if want_meta {
@@ -615,6 +658,16 @@ impl<'p> Transcription<'p> {
                 let mut vd: Vec<Dual64> = v.iter().map(|&x| Dual64::from(x)).collect();
                 let mut ad: Vec<Dual64> = a.iter().map(|&x| Dual64::from(x)).collect();
                 let dirs = if n_acc > 0 { nd } else { nq + nv };
+                // Forward kinematics once with no seed; per direction only the subtree it moves.
+                if n_acc > 0 {
+                    forward_kinematics_acceleration(model, &mut self.dual, &qd, &vd, &ad);
+                } else {
+                    forward_kinematics_velocity(model, &mut self.dual, &qd, &vd);
+                }
+                self.base_li.copy_from_slice(&self.dual.li_x_i);
+                self.base_o.copy_from_slice(&self.dual.o_x_i);
+                self.base_v.copy_from_slice(&self.dual.v);
+                self.base_a.copy_from_slice(&self.dual.a);
                 for dir in 0..dirs {
                     let slot = |qd: &mut Vec<Dual64>, vd: &mut Vec<Dual64>, ad: &mut Vec<Dual64>, eps: f64| {
                         if dir < nq {
@@ -626,12 +679,25 @@ impl<'p> Transcription<'p> {
                         }
                     };
                     slot(&mut qd, &mut vd, &mut ad, 1.0);
+                    let joints = &self.subtrees[dir % nv];
+                    if n_acc > 0 {
+                        forward_kinematics_acceleration_of(model, &mut self.dual, &qd, &vd, &ad, joints);
+                    } else {
+                        forward_kinematics_velocity_of(model, &mut self.dual, &qd, &vd, joints);
+                    }
                     kin_d.clear();
-                    Self::kinematic_rows(pb, l, p, &mut self.dual, &qd, &vd, &ad, false, &mut kin_d, None);
+                    let ready = KinematicsReady::Complete;
+                    Self::kinematic_rows(pb, l, p, &mut self.dual, &qd, &vd, &ad, ready, &mut kin_d, None);
                     for (i, kd) in kin_d.iter().enumerate() {
                         self.kin_jac[i * nd + dir] = kd.eps;
                     }
                     slot(&mut qd, &mut vd, &mut ad, 0.0);
+                    for &j in joints {
+                        self.dual.li_x_i[j] = self.base_li[j];
+                        self.dual.o_x_i[j] = self.base_o[j];
+                        self.dual.v[j] = self.base_v[j];
+                        self.dual.a[j] = self.base_a[j];
+                    }
                 }
                 for i in 0..nk {
                     let cols = if i >= nk - n_acc { nd } else { nq + nv };
