@@ -42,25 +42,26 @@ pub fn solve<'p>(
         // Read artifacts are validated; one built in memory may not be, and
         // resampling relies on its structure (knots covering every domain).
         art.validate().map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
-        let same_model = art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes());
-        nlp.x0 = if same_transcription(&nlp.layout, art) && same_model {
-            warm_start_from(&nlp.layout, art)?
-        } else if same_transcription(&nlp.layout, art) {
-            if !quiet {
-                eprintln!(
-                    "exo-opt: warm start retargeted from the artifact's model (another patient) to the problem's"
-                );
+        nlp.x0 = match WarmStart::of(problem, &nlp.layout, art) {
+            WarmStart::SameGait => warm_start_from(&nlp.layout, art)?,
+            WarmStart::OtherPatient => {
+                if !quiet {
+                    eprintln!(
+                        "exo-opt: warm start retargeted from the artifact's model (another patient) to the problem's"
+                    );
+                }
+                warm_start_retargeted(problem, &nlp.layout, art)?
             }
-            warm_start_retargeted(problem, &nlp.layout, art)?
-        } else {
-            let (x, resampled) = warm_start_resampled(problem, &nlp.layout, &nlp.x0, art);
-            if !quiet {
-                eprintln!(
-                    "exo-opt: warm start resampled from the artifact's domains {}; the others from the initial guess",
-                    if resampled.is_empty() { "(none by the same name)".to_owned() } else { resampled.join(", ") }
-                );
+            WarmStart::OtherGait => {
+                let (x, resampled) = warm_start_resampled(problem, &nlp.layout, &nlp.x0, art);
+                if !quiet {
+                    eprintln!(
+                        "exo-opt: warm start resampled from the artifact's domains {}; the others from the initial guess",
+                        if resampled.is_empty() { "(none by the same name)".to_owned() } else { resampled.join(", ") }
+                    );
+                }
+                x
             }
-            x
         };
     }
     let size = NlpSize {
@@ -89,19 +90,16 @@ pub fn solve<'p>(
     // and takes fewer inertia corrections (docs/ipopt.md, "The KKT solve"). The problem file's
     // `[ipopt] mumps_pivot_order` wins.
     settings.options.entry("mumps_pivot_order".to_owned()).or_insert(crate::ipopt::OptionValue::Int(6));
-    let same_model = |art: &exo_model::artifact::Artifact| {
-        art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes())
-    };
     // Start the barrier near convergence and leave the warm start where it is (Ipopt's defaults
     // push it 1 % into the interior and restart μ at 0.1, which undoes most of the warm start):
     // μ₀ = 1e-5 for the same model's gait; for another patient's, retargeted
     // (`warm_start_retargeted`), which is near but not at the new optimum, μ₀ = 1e-2 (measured,
     // docs/gait-generation.md, "Another patient"). Options given in the problem file win. A
     // resampled warm start (another gait) starts with the problem's settings.
-    let near = match warm_start {
-        Some(art) if same_transcription(&nlp.layout, art) && same_model(art) => Some((1e-5, 1e-6)),
-        Some(art) if same_transcription(&nlp.layout, art) => Some((1e-2, 1e-5)),
-        _ => None,
+    let near = match warm_start.map(|art| WarmStart::of(problem, &nlp.layout, art)) {
+        Some(WarmStart::SameGait) => Some((1e-5, 1e-6)),
+        Some(WarmStart::OtherPatient) => Some((1e-2, 1e-5)),
+        Some(WarmStart::OtherGait) | None => None,
     };
     if let Some((mu, push)) = near {
         for (name, value) in [("mu_init", mu), ("bound_push", push), ("bound_frac", push)] {
@@ -284,6 +282,29 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
 
 /// Whether `art` has the knots of `layout` (same domains, intervals and
 /// method, at the same fractions of their domains).
+/// What a warm-start artifact is to the problem.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum WarmStart {
+    /// The same transcription and model: its knots as they are.
+    SameGait,
+    /// The same transcription, another model (another patient): retargeted.
+    OtherPatient,
+    /// Another transcription (another gait): resampled by domain name.
+    OtherGait,
+}
+
+impl WarmStart {
+    fn of(problem: &Problem, layout: &crate::collocation::Layout, art: &exo_model::artifact::Artifact) -> WarmStart {
+        if !same_transcription(layout, art) {
+            WarmStart::OtherGait
+        } else if art.header.model_hash == exo_model::artifact::content_hash(problem.urdf_text.as_bytes()) {
+            WarmStart::SameGait
+        } else {
+            WarmStart::OtherPatient
+        }
+    }
+}
+
 fn same_transcription(layout: &crate::collocation::Layout, art: &exo_model::artifact::Artifact) -> bool {
     art.knots.len() == layout.points.len()
         && art.header.nv == layout.nv

@@ -44,9 +44,12 @@ enum Command {
         #[arg(long)]
         patient: Option<PathBuf>,
     },
-    /// Solve a walking problem from scratch RUNS times, without writing an
-    /// artifact, and print the solve time, the iteration count and where
-    /// the time goes per iteration (Ipopt itself, our evaluations).
+    /// Solve a walking problem RUNS times (from scratch, or from
+    /// --warm-start), without writing an artifact, and print the solve time,
+    /// the iteration count and where the time goes per iteration (Ipopt
+    /// itself, our evaluations); --json also gives the median run's
+    /// `median_s`, `status`, `iterations`, `ipopt_s_per_iter`,
+    /// `eval_s_per_iter` and `eval_share` at the top level.
     Bench {
         /// Problem description (TOML).
         problem: PathBuf,
@@ -56,6 +59,12 @@ enum Command {
         /// One JSON object instead of text.
         #[arg(long)]
         json: bool,
+        /// Solve for this patient, as `generate --patient`.
+        #[arg(long)]
+        patient: Option<PathBuf>,
+        /// Start every run from this artifact, as `generate --warm-start`.
+        #[arg(long)]
+        warm_start: Option<PathBuf>,
     },
     /// Re-verify an artifact without the solver.
     Check {
@@ -197,7 +206,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("wrote {}", output.display());
             Ok(())
         }
-        Command::Bench { problem, runs, json } => bench(&problem, runs.max(1), json),
+        Command::Bench { problem, runs, json, patient, warm_start } => {
+            bench(&problem, runs.max(1), json, patient.as_deref(), warm_start.as_deref())
+        }
         Command::Check { artifact, json } => {
             let feasible = exo_opt::check::run_check(&artifact, json)?;
             anyhow::ensure!(feasible, "{}: constraint violations above tolerance", artifact.display());
@@ -221,12 +232,25 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 /// `exo-opt bench`: solves from scratch, quietly, and reports.
-fn bench(problem: &std::path::Path, runs: usize, json: bool) -> anyhow::Result<()> {
-    let pb = exo_opt::problem::Problem::load(problem)?;
+fn bench(
+    problem: &std::path::Path,
+    runs: usize,
+    json: bool,
+    patient: Option<&std::path::Path>,
+    warm_start: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    let pb = match patient {
+        Some(file) => exo_opt::problem::Problem::for_patient(problem, file)?.0,
+        None => exo_opt::problem::Problem::load(problem)?,
+    };
+    let start = match warm_start {
+        Some(path) => Some(exo_model::artifact::Artifact::read(path)?),
+        None => None,
+    };
     let mut rows = Vec::new();
     let mut size = None;
     for run in 0..runs {
-        let (g, _) = exo_opt::generate::solve(&pb, None, true)?;
+        let (g, _) = exo_opt::generate::solve(&pb, start.as_ref(), true)?;
         anyhow::ensure!(
             g.solution.status.is_success(),
             "{}: run {}: Ipopt did not converge ({})",
@@ -238,6 +262,7 @@ fn bench(problem: &std::path::Path, runs: usize, json: bool) -> anyhow::Result<(
         let ev = &info.evals;
         let it = info.iterations.max(1) as f64;
         let row = serde_json::json!({
+            "status": g.solution.status.ipopt_name(),
             "wall_s": g.wall_time_s,
             "iterations": info.iterations,
             "objective": g.solution.objective,
@@ -273,8 +298,19 @@ fn bench(problem: &std::path::Path, runs: usize, json: bool) -> anyhow::Result<(
     walls.sort_by(f64::total_cmp);
     let median = walls[walls.len() / 2];
     if json {
+        // The run of the median wall time, its figures at the top level.
+        let mid = rows.iter().find(|r| r["wall_s"].as_f64() == Some(median)).expect("the median is a run's");
+        let per_it = |key: &str| mid["per_iteration_ms"][key].as_f64().unwrap_or(0.0) / 1e3;
         let out = serde_json::json!({
             "problem": pb.spec.name,
+            "model": pb.model.name,
+            "warm_start": warm_start.map(|p| p.display().to_string()),
+            "median_s": median,
+            "status": mid["status"],
+            "iterations": mid["iterations"],
+            "ipopt_s_per_iter": per_it("ipopt"),
+            "eval_s_per_iter": per_it("evaluations"),
+            "eval_share": mid["eval_s"].as_f64().unwrap_or(0.0) / median.max(1e-12),
             "variables": size.variables,
             "constraints": size.constraints,
             "jacobian_nnz": size.jacobian_nnz,
