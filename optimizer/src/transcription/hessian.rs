@@ -214,7 +214,6 @@ pub(super) struct HessianWorkspace {
     q: Vec<HyperDual64>,
     v: Vec<HyperDual64>,
     a: Vec<HyperDual64>,
-    fext: Vec<ExternalWrench<HyperDual64>>,
     fext_d: Vec<ExternalWrench<Dual64>>,
     kin: Vec<HyperDual64>,
     qd: Vec<Dual64>,
@@ -248,7 +247,6 @@ impl HessianWorkspace {
             q: vec![HyperDual64::from(0.0); nv],
             v: vec![HyperDual64::from(0.0); nv],
             a: vec![HyperDual64::from(0.0); nv],
-            fext: Vec::with_capacity(2),
             fext_d: Vec::with_capacity(2),
             kin: Vec::with_capacity(64),
             qd: vec![Dual64::from(0.0); nv],
@@ -306,20 +304,11 @@ impl Inputs<'_> {
         let lambda_dyn = &self.lambda[rows.dynamics..rows.dynamics + nv];
         let lambda_kin = &self.lambda[rows.kinematic..rows.kinematic + rows.n_kinematic];
         let mut k = 0;
-        // (q, v) × (q, v): hyper-dual passes.
+        // (q, v) × (q, v): hyper-dual passes of the kinematic rows.
         for i in 0..nv {
             ws.q[i] = HyperDual64::from(x[iq + i]);
             ws.v[i] = HyperDual64::from(x[iv + i]);
             ws.a[i] = HyperDual64::from(x[ia + i]);
-        }
-        ws.fext.clear();
-        for (c, &frame) in pt.frames.iter().enumerate() {
-            let w = &x[l.wrench(p, c)..l.wrench(p, c) + 6];
-            let h = |i: usize| HyperDual64::from(w[i]);
-            ws.fext.push(ExternalWrench {
-                frame,
-                wrench: Force { lin: Vec3([h(0), h(1), h(2)]), ang: Vec3([h(3), h(4), h(5)]) },
-            });
         }
         // λ of the contact-acceleration rows, the last kinematic rows, as a
         // 6-vector per contact frame (zero on the components not held).
@@ -358,13 +347,14 @@ impl Inputs<'_> {
             ws.ad[i] = Dual64::from(x[ia + i]);
         }
         ws.fext_d.clear();
-        ws.fext_d.extend(ws.fext.iter().map(|w| ExternalWrench {
-            frame: w.frame,
-            wrench: Force {
-                lin: Vec3(w.wrench.lin.0.map(|c| Dual64::from(c.re))),
-                ang: Vec3(w.wrench.ang.0.map(|c| Dual64::from(c.re))),
-            },
-        }));
+        for (c, &frame) in pt.frames.iter().enumerate() {
+            let w = &x[l.wrench(p, c)..l.wrench(p, c) + 6];
+            let d = |i: usize| Dual64::from(w[i]);
+            ws.fext_d.push(ExternalWrench {
+                frame,
+                wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
+            });
+        }
         for (b, _) in &s.curving {
             let b = *b;
             ws.qd[b].eps = 1.0;
