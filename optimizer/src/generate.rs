@@ -421,7 +421,7 @@ pub fn warm_start_retargeted(
     art: &exo_model::artifact::Artifact,
 ) -> anyhow::Result<Vec<f64>> {
     use exo_model::spatial::{Force, Vec3};
-    use exo_model::{Data, ExternalWrench, forward_kinematics, frame_placement, rnea};
+    use exo_model::{Data, ExternalWrench, forward_kinematics, frame_placement};
     let mut x = warm_start_from(layout, art)?;
     let old = exo_model::parse_urdf(&art.model_urdf, "the warm start's model", exo_model::BaseKind::Floating)
         .map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
@@ -434,7 +434,7 @@ pub fn warm_start_retargeted(
             old.frame_id(name).ok_or_else(|| anyhow::anyhow!("warm start: its model has no foot frame `{name}`"))
         })
         .collect::<anyhow::Result<_>>()?;
-    let (nq, nv) = (layout.nq, layout.nv);
+    let nq = layout.nq;
     let mut old_data = Data::new(&old);
     let mut data = Data::new(model);
     let cols: Vec<usize> = std::iter::once(2).chain(model.actuated().map(|j| j.idx)).collect();
@@ -459,13 +459,7 @@ pub fn warm_start_retargeted(
                 wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
             });
         }
-        let tau = rnea(model, &mut data, &qs[p], &vs[p], &accs[p], &fext);
-        for i in 0..layout.nu {
-            x[layout.tau(p) + i] = tau[6 + i];
-        }
-        x[layout.q(p)..layout.q(p) + nq].copy_from_slice(&qs[p]);
-        x[layout.v(p)..layout.v(p) + nv].copy_from_slice(&vs[p]);
-        x[layout.a(p)..layout.a(p) + nv].copy_from_slice(&accs[p]);
+        crate::guess::store_point(problem, layout, &mut data, &mut x, p, [&qs[p], &vs[p], &accs[p]], &fext);
     }
     Ok(x)
 }

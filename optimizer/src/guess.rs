@@ -163,7 +163,6 @@ pub(crate) fn time_derivative(layout: &Layout, xs: &[Vec<f64>]) -> Vec<Vec<f64>>
 pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
     let model = &problem.model;
     let mut data = Data::new(model);
-    let (nq, nv) = (layout.nq, layout.nv);
     let np = layout.points.len();
     let mut qs: Vec<Vec<f64>> = Vec::with_capacity(np);
     let mut q = problem.q_stand.clone();
@@ -227,13 +226,27 @@ pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
                 wrench: Force { lin: Vec3([0.0, 0.0, share * weight]), ang: Vec3([0.0; 3]) },
             });
         }
-        let tau_full = rnea(model, &mut data, &qs[p], &vs[p], &accs[p], &fext);
-        for i in 0..layout.nu {
-            x[layout.tau(p) + i] = tau_full[6 + i];
-        }
-        x[layout.q(p)..layout.q(p) + nq].copy_from_slice(&qs[p]);
-        x[layout.v(p)..layout.v(p) + nv].copy_from_slice(&vs[p]);
-        x[layout.a(p)..layout.a(p) + nv].copy_from_slice(&accs[p]);
+        store_point(problem, layout, &mut data, &mut x, p, [&qs[p], &vs[p], &accs[p]], &fext);
     }
     x
+}
+
+/// Writes point `p`'s q, v, a into `x`, and the actuated torques that make them consistent with
+/// the wrenches `fext` by RNEA (thesis (2.10)).
+pub(crate) fn store_point(
+    problem: &Problem,
+    layout: &Layout,
+    data: &mut Data<f64>,
+    x: &mut [f64],
+    p: usize,
+    [q, v, a]: [&[f64]; 3],
+    fext: &[ExternalWrench<f64>],
+) {
+    let tau_full = rnea(&problem.model, data, q, v, a, fext);
+    for i in 0..layout.nu {
+        x[layout.tau(p) + i] = tau_full[6 + i];
+    }
+    x[layout.q(p)..layout.q(p) + layout.nq].copy_from_slice(q);
+    x[layout.v(p)..layout.v(p) + layout.nv].copy_from_slice(v);
+    x[layout.a(p)..layout.a(p) + layout.nv].copy_from_slice(a);
 }
