@@ -62,7 +62,8 @@ footrolling: build
 	./target/release/exo-run play generated/footrolling.bin --log $(OUT)/play-footrolling.mcap \
 	  --plots $(OUT)/play-footrolling-plots
 ## test: formatting, lints, every test of the workspace in release, then
-## `exo-opt check` on every committed artifact.
+## `exo-opt check` on every committed artifact and the smoke campaign's bytes with the shipped
+## exo-run (one process against three merged shards).
 test: setup
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets --release -- -D warnings
@@ -71,6 +72,8 @@ test: setup
 	@for f in generated/*.bin; do \
 	  if [ -e "$$f" ]; then ./target/release/exo-opt check "$$f" || exit 1; fi; \
 	done
+	$(CARGO) build --release -p exo-run --bin exo-run
+	./scripts/check-campaign-bytes.sh
 
 ## fuzz: the seeded mutation fuzzers (the fuzz_* tests; `make test` runs them with
 ## their short default counts) at FUZZ_CASES cases per target, seed FUZZ_SEED

@@ -1,9 +1,9 @@
 #!/bin/bash
 # `make test-slurm`: a single-node Slurm on localhost (slurmctld + slurmd + munge, Debian's
 # slurm-wlm), the smoke campaign submitted as an array job with its merge job, compared byte for
-# byte with the single-process run (docs/campaigns.md, "On a cluster"). Needs root (it starts the
-# daemons) and the release binary; everything lives in a temporary directory and the daemons are
-# stopped on exit.
+# byte with the single-process run, in one job of the cluster and outside it (docs/campaigns.md,
+# "On a cluster"). Needs root (it starts the daemons) and the release binary; everything lives in
+# a temporary directory and the daemons are stopped on exit.
 set -euo pipefail
 EXO_RUN=${EXO_RUN:-$(pwd)/target/release/exo-run}
 CAMPAIGN=${CAMPAIGN:-$(pwd)/problems/campaigns/smoke.toml}
@@ -79,32 +79,19 @@ test -f "$work/array/merged/summary.json" || { echo "test-slurm: no merged summa
 sbatch --wait --parsable --cpus-per-task=2 --output="$work/single.log" \
   --wrap "'$EXO_RUN' campaign '$CAMPAIGN' -o '$work/single' --jobs 2" > /dev/null
 "$EXO_RUN" campaign "$CAMPAIGN" -o "$work/local" --jobs 2 > /dev/null
-# Byte for byte where it holds; else the same runs, outcomes, steps and times of fall, and every
-# float within 1e-12 relative (measured: under Slurm one CoM error of the smoke campaign differs
-# in its last 2 ulp, docs/campaigns.md, "On a cluster").
+# Byte for byte: the same rows and the same summary (but its two timings).
 python3 - "$work/array/merged" "$work/single" "$work/local" <<'PY'
 import json, sys
 dirs = sys.argv[1:]
 rows = [open(f"{d}/runs.jsonl").read() for d in dirs]
 summ = [{k: v for k, v in json.load(open(f"{d}/summary.json")).items() if k not in ("wall_s", "runs_per_s")} for d in dirs]
 assert summ[0] == summ[1] == summ[2], summ
-def close(a, b):
-    if isinstance(a, float) and isinstance(b, float):
-        return abs(a - b) <= 1e-12 * max(abs(a), abs(b), 1e-300)
-    return a == b
 for name, text in zip(dirs[1:], rows[1:]):
-    if text == rows[0]:
-        print(f"test-slurm: merged array == {name}, byte for byte")
-        continue
-    a, b = [[json.loads(l) for l in t.splitlines()] for t in (rows[0], text)]
-    assert len(a) == len(b), (len(a), len(b))
-    worst = 0.0
-    for x, y in zip(a, b):
-        assert x.keys() == y.keys()
-        for k in x:
-            assert close(x[k], y[k]), (name, x["run"], k, x[k], y[k])
-            if isinstance(x[k], float) and x[k] != y[k]:
-                worst = max(worst, abs(x[k] - y[k]) / max(abs(x[k]), abs(y[k])))
-    print(f"test-slurm: merged array == {name} in every run and outcome; floats within {worst:.1e} relative (not byte for byte)")
+    if text != rows[0]:
+        for i, (x, y) in enumerate(zip(rows[0].splitlines(), text.splitlines())):
+            if x != y:
+                sys.exit(f"test-slurm: merged array != {name} at line {i + 1}:\n{x}\n{y}")
+        sys.exit(f"test-slurm: merged array != {name}: {len(rows[0].splitlines())} against {len(text.splitlines())} rows")
+    print(f"test-slurm: merged array == {name}, byte for byte")
 PY
 echo "test-slurm: passed ($work)"
