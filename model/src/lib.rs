@@ -27,6 +27,7 @@ pub mod crba;
 pub mod data;
 pub mod derivatives;
 pub mod error;
+pub mod feet;
 pub mod forward_dynamics;
 pub mod jacobian;
 pub mod kinematics;

@@ -423,8 +423,9 @@ pub fn warm_start_retargeted(
     use exo_model::spatial::{Force, Vec3};
     use exo_model::{Data, ExternalWrench, forward_kinematics, frame_placement};
     let mut x = warm_start_from(layout, art)?;
-    let old = exo_model::parse_urdf(&art.model_urdf, "the warm start's model", exo_model::BaseKind::Floating)
+    let mut old = exo_model::parse_urdf(&art.model_urdf, "the warm start's model", exo_model::BaseKind::Floating)
         .map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
+    art.feet(&mut old).map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
     let model = &problem.model;
     let old_frames: Vec<usize> = problem
         .feet

@@ -312,8 +312,9 @@ impl SoleKinematics {
     /// artifact: same nq, nv and coordinate names, every contact frame a
     /// model frame; sole lengths from the embedded problem ([`sole_lengths`]).
     pub(crate) fn new(artifact: &Artifact) -> Result<SoleKinematics, String> {
-        let model =
+        let mut model =
             parse_urdf(&artifact.model_urdf, "<artifact model URDF>", BaseKind::Floating).map_err(|e| e.to_string())?;
+        artifact.feet(&mut model)?;
         let (nq, nv) = (artifact.header.nq, artifact.header.nv);
         if model.nq() != nq || model.nv() != nv {
             return Err(format!(

@@ -49,15 +49,10 @@ pub struct TranscriptionSpec {
     pub method: Method,
 }
 
-/// `[feet.<name>]`: a foot, its contact frame and its sole rectangle
-/// (centred on the frame origin, X along the sole's length).
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FootSpec {
-    pub frame: String,
-    pub length: f64,
-    pub width: f64,
-}
+/// `[feet.<name>]`: a foot, its sole frame (a frame of the model, or an offset on a link) and
+/// its sole rectangle (centred on the frame origin, X along the sole's length), read as the
+/// runtime reads it ([`exo_model::feet`]).
+pub use exo_model::feet::FootSpec;
 
 /// `[contact]`: contact-wrench constraints of (2.12b).
 #[derive(Clone, Debug, Deserialize)]
@@ -438,12 +433,11 @@ impl Problem {
         }
         // Feet, and the frames at the centres of their sole edges.
         let mut feet = Vec::new();
-        for (name, f) in &spec.feet {
-            let frame = model.frame_id(&f.frame).ok_or_else(|| {
-                invalid(&format!("feet.{name}.frame"), format!("no frame `{}` in the model", f.frame))
-            })?;
-            positive(&format!("feet.{name}.length"), f.length)?;
-            positive(&format!("feet.{name}.width"), f.width)?;
+        let specs: Vec<(String, FootSpec)> = spec.feet.iter().map(|(k, f)| (k.clone(), f.clone())).collect();
+        let resolved = exo_model::feet::add_frames(&mut model, &specs)
+            .map_err(|e| invalid(&format!("feet.{}.{}", e.foot, e.field), e.message))?;
+        for ((name, f), _) in specs.iter().zip(&resolved) {
+            let frame = model.frame_id(&f.frame).expect("resolved by feet::add_frames");
             let mut edge = |kind: &str, x: f64| {
                 let mut at = exo_model::spatial::Transform::identity();
                 at.trans.0[0] = x;

@@ -581,13 +581,15 @@ impl Runner<'_> {
             let pb =
                 Playback::new(self.artifact.clone(), self.campaign.duration, self.origin).map_err(|e| e.to_string())?;
             let art = pb.artifact();
-            let mut tr = TimeRescaling::new(self.model, &art.contact_frames)?;
-            let feet = crate::play::feet_of(art, self.origin).map_err(|e| e.to_string())?;
+            let mut model = self.model.clone();
+            let feet = crate::play::feet_of(art, self.origin, &mut model).map_err(|e| e.to_string())?;
+            let model = &model;
+            let mut tr = TimeRescaling::new(model, &art.contact_frames)?;
             let frames = feet
                 .iter()
-                .map(|f| self.model.frame_id(&f.frame).ok_or_else(|| format!("no sole frame `{}`", f.frame)))
+                .map(|f| model.frame_id(&f.frame).ok_or_else(|| format!("no sole frame `{}`", f.frame)))
                 .collect::<Result<Vec<_>, _>>()?;
-            let mut data = exo_model::Data::<f64>::new(self.model);
+            let mut data = exo_model::Data::<f64>::new(model);
             let mut outside = 0.0f64;
             let patient = self.campaign.patient(&cell);
             let mut reference = pb.reference();
@@ -628,7 +630,7 @@ impl Runner<'_> {
                         least = least.min(0.0);
                     } else if let Some(&c) = reference.contacts.first() {
                         let sole = [0.5 * feet[c].length, 0.5 * feet[c].width];
-                        let [e, _] = sole_excursions(self.model, &mut data, &reference, frames[c], [sole, sole]);
+                        let [e, _] = sole_excursions(model, &mut data, &reference, frames[c], [sole, sole]);
                         outside = outside.max(e);
                     }
                 }

@@ -337,24 +337,25 @@ pub enum PlayError {
     Setup(String),
 }
 
-/// The feet of the problem the artifact was solved from (`[feet.*]`:
-/// frame, length, width), in contact-frame order.
-pub fn feet_of(artifact: &Artifact, origin: &str) -> Result<Vec<FootSpec>, PlayError> {
-    let bad = |m: String| PlayError::Setup(format!("{origin}: embedded problem: {m}"));
-    let table: toml::Table = toml::from_str(&artifact.problem_toml).map_err(|e| bad(e.to_string()))?;
-    let feet = table.get("feet").and_then(|f| f.as_table()).ok_or_else(|| bad("no [feet] table".into()))?;
+/// The feet of the artifact's contact frames, in their order, from the embedded problem's
+/// `[feet]` ([`exo_model::feet`]); the frames they define (sole offsets, force-sensor points)
+/// are added to `model`, which is otherwise the artifact's.
+pub fn feet_of(artifact: &Artifact, origin: &str, model: &mut Model) -> Result<Vec<FootSpec>, PlayError> {
+    let bad = |m: String| PlayError::Setup(format!("{origin}: {m}"));
+    let feet = artifact.feet(model).map_err(bad)?;
     let mut out = Vec::new();
     for frame in &artifact.contact_frames {
-        let (name, spec) = feet
+        let f = feet
             .iter()
-            .find(|(_, v)| v.get("frame").and_then(|f| f.as_str()) == Some(frame.as_str()))
-            .ok_or_else(|| bad(format!("no foot with frame `{frame}`")))?;
-        let num = |k: &str| {
-            spec.get(k)
-                .and_then(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
-                .ok_or_else(|| bad(format!("feet.{name}.{k} missing")))
-        };
-        out.push(FootSpec::new(name, frame, num("length")?, num("width")?));
+            .find(|f| &f.frame == frame)
+            .ok_or_else(|| bad(format!("embedded problem: no foot with frame `{frame}`")))?;
+        out.push(FootSpec {
+            name: f.name.clone(),
+            frame: f.frame.clone(),
+            length: f.length,
+            width: f.width,
+            sensor_frames: Some(f.sensor_frames.clone()),
+        });
     }
     Ok(out)
 }
@@ -418,7 +419,18 @@ pub fn play(
             settings.duration
         )));
     }
-    let feet = feet_of(&artifact, origin)?;
+    // The models with the frames the problem's feet define (a no-op when they have them).
+    let mut with_feet = model.clone();
+    let feet = feet_of(&artifact, origin, &mut with_feet)?;
+    let model = &with_feet;
+    let robot = match &settings.robot {
+        Some(r) => {
+            let mut r = r.clone();
+            feet_of(&artifact, origin, &mut r)?;
+            Some(r)
+        }
+        None => None,
+    };
     if let Some(d) = artifact.domains.iter().find(|d| d.contacts.is_empty()) {
         return Err(setup(format!(
             "{origin}: domain `{}` has no contact: playing needs a support foot at every instant",
@@ -428,7 +440,7 @@ pub fn play(
     let pb = Playback::new(artifact, settings.duration, origin).map_err(|e| setup(e.to_string()))?;
     let art = pb.artifact();
     let plant_settings = PlantSettings::new(feet.clone());
-    let mut plant = Plant::new(model, settings.robot.as_ref(), plant_settings.clone(), settings.perturbations.clone())
+    let mut plant = Plant::new(model, robot.as_ref(), plant_settings.clone(), settings.perturbations.clone())
         .map_err(|e| setup(format!("plant: {e}")))?;
     let mut estimator = Estimator::new(model, EstimatorSettings::from_plant(&plant_settings))
         .map_err(|e| setup(format!("estimator: {e}")))?;
@@ -441,7 +453,7 @@ pub fn play(
         ControllerKind::Tr | ControllerKind::Op => Controller::Split(Box::new(
             RehabilitationController::new(
                 model,
-                settings.robot.as_ref(),
+                robot.as_ref(),
                 &pb,
                 passive,
                 settings.patient.clone(),

@@ -285,6 +285,14 @@ fn time_close(a: f64, b: f64) -> bool {
 }
 
 impl Artifact {
+    /// Adds to `model` (the embedded one, or a model given for this artifact) the frames the
+    /// problem's `[feet]` define ([`crate::feet::add_frames`]: sole frames given as offsets on
+    /// a link, force-sensor points) and resolves the feet, in `[feet]` order. Idempotent.
+    pub fn feet(&self, model: &mut crate::Model) -> Result<Vec<crate::feet::Foot>, String> {
+        let specs = crate::feet::parse(&self.problem_toml).map_err(|e| format!("embedded problem: {e}"))?;
+        crate::feet::add_frames(model, &specs).map_err(|e| format!("embedded problem: {e}"))
+    }
+
     /// Reads and validates an artifact.
     pub fn read(path: impl AsRef<Path>) -> Result<Artifact, ArtifactError> {
         let path = path.as_ref();
