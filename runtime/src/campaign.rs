@@ -130,6 +130,8 @@ struct CampaignFile {
     artifact: PathBuf,
     #[serde(default)]
     robot_model: Option<PathBuf>,
+    #[serde(default)]
+    robot: Option<PathBuf>,
     controllers: Vec<String>,
     #[serde(default = "default_duration")]
     duration: f64,
@@ -147,6 +149,8 @@ pub struct Campaign {
     /// Resolved against the campaign file's directory.
     pub artifact: PathBuf,
     pub robot_model: Option<PathBuf>,
+    /// The robot description (`robot = FILE`, docs/your-robot.md); derived when absent.
+    pub robot_description: crate::robot_description::RobotDescription,
     pub controllers: Vec<ControllerKind>,
     pub duration: f64,
     pub seed: u64,
@@ -418,6 +422,10 @@ impl Campaign {
             name: f.name,
             artifact: resolve(&f.artifact),
             robot_model: f.robot_model.as_deref().map(resolve),
+            robot_description: match f.robot.as_deref().map(resolve) {
+                Some(p) => crate::robot_description::RobotDescription::load(&p).map_err(bad)?,
+                None => Default::default(),
+            },
             controllers,
             duration: f.duration,
             seed: f.seed,
@@ -542,6 +550,11 @@ impl Runner<'_> {
             patient: run.cell.map_or(SimulatedPatient::Nominal, |c| self.campaign.patient(&c)),
             perturbations,
             robot: self.robot.cloned(),
+            robot_description: self.campaign.robot_description.clone(),
+            controller: match self.campaign.robot_description.passive_settings(None, &[]) {
+                Ok(c) => c,
+                Err(e) => return RunRow { error: Some(e), ..RunRow::of(run, Outcome::Error) },
+            },
             log: None,
             plots: None,
             progress: None,

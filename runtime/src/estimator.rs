@@ -88,7 +88,8 @@ pub struct EstimatorSettings {
     /// The feet (the sole frames and their 4 force-sensor frames), in the order of
     /// [`SensorReadings::foot_forces`] and of the `support` argument.
     pub feet: Vec<FootSpec>,
-    /// The IMU frame (a model frame). Default `back_imu`.
+    /// The IMU frame (a model frame). Default empty: the one the model implies
+    /// ([`crate::robot_description::derived_imu_frame`]).
     pub imu_frame: String,
     /// Gravity (m/s²), for ω of (2.8). Default 9.81.
     pub gravity: f64,
@@ -114,7 +115,7 @@ impl EstimatorSettings {
     pub fn new(feet: Vec<FootSpec>) -> EstimatorSettings {
         EstimatorSettings {
             feet,
-            imu_frame: "back_imu".into(),
+            imu_frame: String::new(),
             gravity: 9.81,
             ground_height: Some(0.0),
             contact_threshold: 20.0,
@@ -271,7 +272,7 @@ impl Estimator {
         let frame = |name: &str| {
             model.frame_id(name).ok_or_else(|| EstimatorError::Settings(format!("no frame `{name}` in the model")))
         };
-        let imu = frame(&settings.imu_frame)?;
+        let imu = frame(&crate::robot_description::imu_frame_or_derived(model, &settings.imu_frame))?;
         let mut feet = Vec::with_capacity(settings.feet.len());
         for f in &settings.feet {
             let names = f.sensor_frame_names();

@@ -14,6 +14,7 @@ pub mod play;
 pub mod playback;
 pub mod qp;
 pub mod rehabilitation_controller;
+pub mod robot_description;
 pub mod run_log;
 pub mod simulated_patient;
 pub mod stack_of_tasks;

@@ -53,6 +53,10 @@ struct WalkArgs {
     /// mass and inertia scaling applies to the patient's share only.
     #[arg(long)]
     robot_model: Option<std::path::PathBuf>,
+    /// The robot description (TOML beside the URDF: IMU frame, plant geometry, gains;
+    /// docs/your-robot.md), e.g. problems/atalante/robot.toml. Default: derived from the model.
+    #[arg(long)]
+    robot: Option<std::path::PathBuf>,
     /// A perturbation as a TOML dotted key, over --perturb (repeatable),
     /// e.g. `--set patient.mass_scale=1.1`.
     #[arg(long = "set")]
@@ -176,8 +180,9 @@ enum Command {
         push_force: f64,
         #[arg(long, default_value_t = 0.1)]
         push_duration: f64,
-        #[arg(long, default_value = "back")]
-        push_body: String,
+        /// Default: the model's root link.
+        #[arg(long)]
+        push_body: Option<String>,
         /// Push start instants [s], comma separated (default 4.6, 4.7, …, 5.4).
         #[arg(long, value_delimiter = ',')]
         push_times: Option<Vec<f64>>,
@@ -427,8 +432,12 @@ fn play_setup(
     let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
     let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
     let perturbations = exo_run::plant::PlantPerturbations::load(perturb, &walk.set)?;
-    let controller = exo_run::passive_controller::PassiveSettings::load(walk.gains.as_deref(), &walk.gain)
-        .map_err(anyhow::Error::msg)?;
+    let robot_description = match &walk.robot {
+        Some(p) => exo_run::robot_description::RobotDescription::load(p).map_err(anyhow::Error::msg)?,
+        None => exo_run::robot_description::RobotDescription::default(),
+    };
+    let controller =
+        robot_description.passive_settings(walk.gains.as_deref(), &walk.gain).map_err(anyhow::Error::msg)?;
     let kind = match walk.controller {
         ControllerArg::Passive => exo_run::play::ControllerKind::Passive,
         ControllerArg::Tr => exo_run::play::ControllerKind::Tr,
@@ -472,6 +481,7 @@ fn play_setup(
         kind,
         patient,
         robot,
+        robot_description,
         log,
         plots,
         ..exo_run::play::PlaySettings::default()
@@ -553,7 +563,8 @@ fn sweep_command(walk: &WalkArgs, sweep: &exo_run::sweep::SweepSettings, json: b
         println!("{}", serde_json::to_string(&r)?);
         return Ok(());
     }
-    println!("{origin}: {:.0} N for {:.2} s on `{}`", sweep.push_force, sweep.push_duration, sweep.push_body);
+    let body = sweep.push_body.clone().unwrap_or_else(|| model.root_link.clone());
+    println!("{origin}: {:.0} N for {:.2} s on `{body}`", sweep.push_force, sweep.push_duration);
     for c in &r.cases {
         let outcome = match (c.fell_at_s, &c.stopped) {
             (Some(t), _) => format!("FELL at {t:.2} s"),

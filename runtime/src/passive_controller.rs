@@ -164,7 +164,16 @@ impl PassiveSettings {
     /// `pd_kp=4000`), each applied over the file; the values checked. Errors name the file (or
     /// the override) and the field.
     pub fn load(file: Option<&std::path::Path>, overrides: &[String]) -> Result<PassiveSettings, String> {
-        let (table, origin) = crate::toml_layers::load(file, overrides, "controller gains")?;
+        PassiveSettings::load_over(toml::Table::new(), file, overrides)
+    }
+
+    /// [`PassiveSettings::load`] over `base` (a robot description's `[gains]`).
+    pub fn load_over(
+        base: toml::Table,
+        file: Option<&std::path::Path>,
+        overrides: &[String],
+    ) -> Result<PassiveSettings, String> {
+        let (table, origin) = crate::toml_layers::load_over(base, file, overrides, "controller gains")?;
         let s: PassiveSettings =
             table.try_into().map_err(|e: toml::de::Error| format!("{origin}: {}", e.to_string().trim_end()))?;
         s.validate().map_err(|m| format!("{origin}: {m}"))?;

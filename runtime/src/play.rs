@@ -12,12 +12,13 @@ use exo_model::artifact::Artifact;
 use crate::estimator::{Estimator, EstimatorSettings, Footprint};
 use crate::fault_monitor::{FaultMonitor, FaultMonitorSettings, Signal};
 use crate::passive_controller::{Measured, PassiveController, PassiveSettings};
-use crate::plant::{FootSpec, Plant, PlantPerturbations, PlantSettings};
+use crate::plant::{FootSpec, Plant, PlantPerturbations};
 use crate::playback::{LocalFrame, Playback};
 use crate::rehabilitation_controller::{
     DoubleSupport, DoubleSupportRecord, RehabilitationController, RehabilitationSettings, ScheduleState, StepRecord,
     Synchronisation,
 };
+use crate::robot_description::RobotDescription;
 use crate::run_log::{
     BalanceRecord, BalanceSeries, EstimatorRecord, FaultRecord, FootContactRecord, RunLog, RunLogConfig,
     SotStatusRecord, TickRecord, VirtualGuidesRecord,
@@ -49,6 +50,9 @@ pub struct PlaySettings {
     /// applies to the patient's share of each body only (docs/plant.md);
     /// `None`: whole bodies are scaled.
     pub robot: Option<Model>,
+    /// The robot description (IMU frame, plant geometry; its `[gains]` are already in
+    /// `controller`): docs/your-robot.md. Default: everything derived from the model.
+    pub robot_description: RobotDescription,
     /// MCAP log file.
     pub log: Option<PathBuf>,
     /// Directory of the PNG plots.
@@ -78,6 +82,7 @@ impl Default for PlaySettings {
             full_body_cop: true,
             perturbations: PlantPerturbations::default(),
             robot: None,
+            robot_description: RobotDescription::default(),
             log: None,
             plots: None,
             keep_tick_times: false,
@@ -439,7 +444,7 @@ pub fn play(
     }
     let pb = Playback::new(artifact, settings.duration, origin).map_err(|e| setup(e.to_string()))?;
     let art = pb.artifact();
-    let plant_settings = PlantSettings::new(feet.clone());
+    let plant_settings = settings.robot_description.plant_settings(model, feet.clone()).map_err(setup)?;
     let mut plant = Plant::new(model, robot.as_ref(), plant_settings.clone(), settings.perturbations.clone())
         .map_err(|e| setup(format!("plant: {e}")))?;
     let mut estimator = Estimator::new(model, EstimatorSettings::from_plant(&plant_settings))

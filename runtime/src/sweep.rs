@@ -27,7 +27,8 @@ pub struct SweepSettings {
     /// Push force magnitude [N] (lateral, ± y), duration [s] and body.
     pub push_force: f64,
     pub push_duration: f64,
-    pub push_body: String,
+    /// The body pushed; `None`: the model's root link (the pelvis or back of a biped).
+    pub push_body: Option<String>,
     /// Push start instants [s].
     pub push_times: Vec<f64>,
     /// Patient mass scales.
@@ -41,7 +42,7 @@ impl Default for SweepSettings {
         SweepSettings {
             push_force: 150.0,
             push_duration: 0.1,
-            push_body: "back".into(),
+            push_body: None,
             push_times: (0..9).map(|k| 4.6 + 0.1 * k as f64).collect(),
             mass_scales: vec![0.7, 0.8, 0.9, 1.1, 1.2, 1.3],
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -149,7 +150,7 @@ fn run_case(
         CaseKind::Push { start_s, side } => {
             perturbations.push.push(Push {
                 force: [0.0, side * settings.push_force, 0.0],
-                body: settings.push_body.clone(),
+                body: settings.push_body.clone().unwrap_or_else(|| model.root_link.clone()),
                 start: start_s,
                 duration: settings.push_duration,
             });

@@ -7,13 +7,22 @@ use std::path::Path;
 /// The table of `file` (none: empty) with each override merged over it, and the name of its
 /// origin for messages. Errors name the file or the override.
 pub fn load(file: Option<&Path>, overrides: &[String], default_origin: &str) -> Result<(toml::Table, String), String> {
-    let mut table = match file {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-            text.parse::<toml::Table>().map_err(|e| format!("{}: {}", path.display(), e.to_string().trim_end()))?
-        }
-        None => toml::Table::new(),
-    };
+    load_over(toml::Table::new(), file, overrides, default_origin)
+}
+
+/// [`load`] over a `base` table (e.g. the `[gains]` of a robot description): the file's keys
+/// merged over it, then the overrides.
+pub fn load_over(
+    mut table: toml::Table,
+    file: Option<&Path>,
+    overrides: &[String],
+    default_origin: &str,
+) -> Result<(toml::Table, String), String> {
+    if let Some(path) = file {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let t = text.parse::<toml::Table>().map_err(|e| format!("{}: {}", path.display(), e.to_string().trim_end()))?;
+        merge(&mut table, t);
+    }
     for o in overrides {
         if !o.contains('=') {
             return Err(format!("override `{o}`: expected key=value"));

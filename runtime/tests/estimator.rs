@@ -399,10 +399,10 @@ fn a_foot_rolling_on_its_edge_is_supported_at_the_edge_centre() {
 /// `edges = false` the estimator is told the sole origin instead (the flat-foot assumption),
 /// judged on the same ticks.
 fn footrolling_run(ticks: usize, edges: bool) -> (Errors, Errors, usize, usize) {
-    let (art, model) = common::footrolling();
+    let (art, mut model) = common::footrolling();
     let pb = Playback::new(art.clone(), 10.0, "footrolling.bin").unwrap();
     let ps = plant_settings();
-    let feet = exo_run::play::feet_of(&art, "footrolling.bin").unwrap();
+    let feet = exo_run::play::feet_of(&art, "footrolling.bin", &mut model).unwrap();
     assert_eq!(feet.iter().map(|f| &f.frame).collect::<Vec<_>>(), ps.feet.iter().map(|f| &f.frame).collect::<Vec<_>>());
     let mut plant = Plant::new(&model, None, ps.clone(), PlantPerturbations::default()).unwrap();
     let mut r = pb.reference();

@@ -35,7 +35,9 @@ fn assert_continuous(pb: &Playback, what: &str) {
 /// the support sole of a single support is inside the segment's support polygon and so is
 /// the CoP. Returns the largest pitch of an edge contact's sole seen (rad).
 fn assert_contacts_hold(art: &Artifact, model: &Model, pb: &Playback, what: &str) -> f64 {
-    let feet = feet_of(art, what).unwrap();
+    let mut model = model.clone();
+    let feet = feet_of(art, what, &mut model).unwrap();
+    let model = &model;
     let mut data = Data::new(model);
     let mut r = pb.reference();
     let mut max_pitch: f64 = 0.0;

@@ -180,8 +180,8 @@ fn a_tick_allocates_nothing_lift_offs_included() {
     use exo_run::rehabilitation_controller::{RehabilitationController, RehabilitationSettings, Synchronisation};
     for synchronisation in [Synchronisation::TimeRescaling, Synchronisation::OptimalPlanning] {
         let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
-        let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot", BaseKind::Floating).unwrap();
-        let feet = exo_run::play::feet_of(&art, "flatfoot").unwrap();
+        let mut model = exo_model::parse_urdf(&art.model_urdf, "flatfoot", BaseKind::Floating).unwrap();
+        let feet = exo_run::play::feet_of(&art, "flatfoot", &mut model).unwrap();
         let pb = Playback::new(art, 10.0, "flatfoot").unwrap();
         let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
         let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();
@@ -426,8 +426,8 @@ fn double_support_virtual_guides_allocate_nothing() {
     use exo_run::passive_controller::{Measured, PassiveController, PassiveSettings};
     use exo_run::rehabilitation_controller::{DoubleSupport, RehabilitationController, RehabilitationSettings};
     let art = read_artifact(&root().join("generated/footrolling.bin"), None).unwrap();
-    let model = exo_model::parse_urdf(&art.model_urdf, "footrolling", BaseKind::Floating).unwrap();
-    let feet = exo_run::play::feet_of(&art, "footrolling").unwrap();
+    let mut model = exo_model::parse_urdf(&art.model_urdf, "footrolling", BaseKind::Floating).unwrap();
+    let feet = exo_run::play::feet_of(&art, "footrolling", &mut model).unwrap();
     let pb = Playback::new(art, 10.0, "footrolling").unwrap();
     let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
     let passive = PassiveController::new(&model, &frames, "back_imu", PassiveSettings::default()).unwrap();

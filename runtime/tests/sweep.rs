@@ -15,7 +15,7 @@ fn sweep_runs_every_case_in_order_and_counts_the_falls() {
     let settings = SweepSettings {
         push_force: 2000.0,
         push_duration: 0.2,
-        push_body: "back".into(),
+        push_body: Some("back".into()),
         push_times: vec![2.0],
         mass_scales: vec![0.9],
         threads: 2,

@@ -152,8 +152,8 @@ fn double_support_times(pb: &Playback) -> Vec<f64> {
 fn double_support_inverse_dynamics_balance_the_base_respect_the_edges_and_minimise_torques() {
     use exo_model::{ReferenceFrame, frame_jacobian, frame_placement, rnea};
     for gait in ["flatfoot", "footrolling"] {
-        let (pb, model) = load(gait);
-        let feet = exo_run::play::feet_of(pb.artifact(), gait).unwrap();
+        let (pb, mut model) = load(gait);
+        let feet = exo_run::play::feet_of(pb.artifact(), gait, &mut model).unwrap();
         let half: Vec<f64> = feet.iter().map(|f| 0.5 * f.length).collect();
         let mut tr = TimeRescaling::new(&model, &pb.artifact().contact_frames).unwrap();
         tr.set_sole_half_lengths(&half);

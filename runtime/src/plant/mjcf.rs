@@ -86,9 +86,13 @@ pub struct PlantSettings {
     pub feet: Vec<FootSpec>,
     /// Sole collision geometry. Default a 2 cm box.
     pub sole: SoleShape,
-    /// Radius of the crash spheres at the origin of every non-foot body (m); 0 disables them.
+    /// Largest radius of the crash spheres at the origin of every non-foot body (m); 0 disables
+    /// them. A body's sphere is at most half its origin's height above the lowest sole at the
+    /// model's neutral configuration, so that it clears the ground while the robot stands,
+    /// however small the robot ([`crash_radii`]).
     pub crash_radius: f64,
-    /// The IMU frame (thesis §2.1.2: an IMU on the back). Default `back_imu`.
+    /// The IMU frame (thesis §2.1.2: an IMU on the back). Default empty: the one the model
+    /// implies ([`crate::robot_description::derived_imu_frame`]).
     pub imu_frame: String,
 }
 
@@ -103,7 +107,7 @@ impl PlantSettings {
             feet,
             sole: SoleShape::Box { thickness: 0.02 },
             crash_radius: 0.05,
-            imu_frame: "back_imu".into(),
+            imu_frame: String::new(),
         }
     }
     /// Duration of one control tick (s).
@@ -249,8 +253,9 @@ pub fn generate(model: &Model, settings: &PlantSettings) -> Result<String, Plant
         }
         soles_of[b].push(k);
     }
-    if model.frame_id(&settings.imu_frame).is_none() {
-        return Err(PlantError::Model(format!("no IMU frame `{}` in the model", settings.imu_frame)));
+    let imu_frame = crate::robot_description::imu_frame_or_derived(model, &settings.imu_frame);
+    if model.frame_id(&imu_frame).is_none() {
+        return Err(PlantError::Model(format!("no IMU frame `{imu_frame}` in the model")));
     }
 
     let mu = fmt(settings.friction);
@@ -283,7 +288,15 @@ pub fn generate(model: &Model, settings: &PlantSettings) -> Result<String, Plant
         let f = &model.frames[k];
         let _ = writeln!(x, "    <site name=\"{}\" {}/>", xml_escape(&f.name), pose_attrs(&f.placement));
     }
-    let ctx = Ctx { model, settings, children: &children, frames_of: &frames_of, soles_of: &soles_of };
+    let crash_radii = crash_radii(model, settings);
+    let ctx = Ctx {
+        model,
+        settings,
+        children: &children,
+        frames_of: &frames_of,
+        soles_of: &soles_of,
+        crash_radii: &crash_radii,
+    };
     if let Some(r) = root {
         ctx.body(&mut x, r, 2, true)?;
     }
@@ -303,7 +316,7 @@ pub fn generate(model: &Model, settings: &PlantSettings) -> Result<String, Plant
         let _ = writeln!(x, "    <motor name=\"{name}\" joint=\"{name}\" gear=\"1\"{range}/>");
     }
     let _ = writeln!(x, "  </actuator>");
-    let imu = xml_escape(&settings.imu_frame);
+    let imu = xml_escape(&imu_frame);
     let _ = writeln!(x, "  <sensor>");
     let _ = writeln!(x, "    <framequat name=\"{}\" objtype=\"site\" objname=\"{imu}\"/>", names::IMU_QUAT);
     let _ = writeln!(x, "    <gyro name=\"{}\" site=\"{imu}\"/>", names::IMU_GYRO);
@@ -319,6 +332,27 @@ struct Ctx<'a> {
     children: &'a [Vec<usize>],
     frames_of: &'a [Vec<usize>],
     soles_of: &'a [Vec<usize>],
+    crash_radii: &'a [f64],
+}
+
+/// The crash sphere radius of every body: `min(crash_radius, h_b / 2)` with `h_b` the height of
+/// the body's origin (its joint centre) above the lowest sole frame at the model's neutral
+/// configuration; 0 for a body at or below the soles (it gets no sphere) and for the feet.
+pub fn crash_radii(model: &Model, settings: &PlantSettings) -> Vec<f64> {
+    let mut data = exo_model::Data::<f64>::new(model);
+    exo_model::forward_kinematics(model, &mut data, &model.neutral());
+    let lowest = settings
+        .feet
+        .iter()
+        .filter_map(|f| model.frame_id(&f.frame))
+        .map(|k| exo_model::frame_placement(model, &data, k).trans.0[2])
+        .fold(f64::INFINITY, f64::min);
+    (0..model.joints.len())
+        .map(|b| {
+            let h = data.o_x_i[b].trans.0[2] - lowest;
+            if h.is_finite() && h > 0.0 { settings.crash_radius.min(0.5 * h) } else { 0.0 }
+        })
+        .collect()
 }
 
 impl Ctx<'_> {
@@ -410,12 +444,12 @@ impl Ctx<'_> {
                 }
             }
         }
-        if self.soles_of[b].is_empty() && self.settings.crash_radius > 0.0 {
+        if self.soles_of[b].is_empty() && self.crash_radii[b] > 0.0 {
             let _ = writeln!(
                 x,
                 "{pad}  <geom name=\"{}\" type=\"sphere\" size=\"{}\" mass=\"0\"/>",
                 xml_escape(&names::crash(&j.link)),
-                fmt(self.settings.crash_radius)
+                fmt(self.crash_radii[b])
             );
         }
         for &c in &self.children[b] {

@@ -1,0 +1,147 @@
+//! The runtime's description of the robot (docs/your-robot.md): what the URDF does not say and
+//! the closed loop needs — the IMU frame (thesis §2.1.2: the estimator's and the back task's
+//! frame), the plant's contact and crash geometry, and the controller's gains. A TOML file
+//! beside the URDF (`exo-run play --robot FILE`, `robot = "FILE"` in a campaign); every key is
+//! optional, and what a file leaves out is derived from the model, so that a robot without a
+//! hand-tuned file starts from something sane:
+//!
+//! - `imu_frame`: the model's only frame whose name contains `imu`, else the root link;
+//! - `[plant] crash_radius`: 5 cm, at most half a body's height above the soles
+//!   ([`crate::plant::mjcf::crash_radii`]);
+//! - `[gains]`: [`PassiveSettings`], whose joint PD is derived from each joint's effort limit
+//!   and reflected inertia ([`crate::passive_controller::joint_pd_gains`]).
+//!
+//! ```toml
+//! imu_frame = "back_imu"
+//! [plant]
+//! crash_radius = 0.05      # m, the largest crash sphere
+//! sole_thickness = 0.02    # m, the sole collision box
+//! friction = 0.7           # sole–ground sliding friction
+//! noslip_iterations = 5
+//! [gains]                  # the keys of `exo-run play --gains FILE`
+//! admittance = [30.0, 30.0]
+//! ```
+
+use std::path::Path;
+
+use exo_model::Model;
+use serde::Deserialize;
+
+use crate::passive_controller::PassiveSettings;
+use crate::plant::{PlantSettings, SoleShape};
+
+/// The IMU frame a model implies: its only frame whose name contains `imu` (any case), else its
+/// root link.
+pub fn derived_imu_frame(model: &Model) -> String {
+    let imu: Vec<&str> =
+        model.frames.iter().map(|f| f.name.as_str()).filter(|n| n.to_ascii_lowercase().contains("imu")).collect();
+    match imu.as_slice() {
+        [one] => one.to_string(),
+        _ => model.root_link.clone(),
+    }
+}
+
+/// `name`, or [`derived_imu_frame`] when it is empty (the default of [`PlantSettings::new`]).
+pub fn imu_frame_or_derived(model: &Model, name: &str) -> String {
+    if name.is_empty() { derived_imu_frame(model) } else { name.to_string() }
+}
+
+/// `[plant]` of a robot description.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlantDescription {
+    /// [`PlantSettings::crash_radius`] [m].
+    pub crash_radius: Option<f64>,
+    /// Thickness of the sole collision box [m] ([`SoleShape::Box`]).
+    pub sole_thickness: Option<f64>,
+    /// [`PlantSettings::friction`].
+    pub friction: Option<f64>,
+    /// [`PlantSettings::noslip_iterations`].
+    pub noslip_iterations: Option<usize>,
+}
+
+/// A robot description (module docs). `Default`: everything derived.
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RobotDescription {
+    /// The IMU frame (a model frame).
+    pub imu_frame: Option<String>,
+    #[serde(default)]
+    pub plant: PlantDescription,
+    /// The controller's gains over [`PassiveSettings::default`] (`--gains FILE` and `--gain k=v`
+    /// apply over these).
+    #[serde(default)]
+    pub gains: toml::Table,
+    /// Where it was read from, for messages (empty: derived).
+    #[serde(skip)]
+    pub origin: String,
+}
+
+impl RobotDescription {
+    /// Reads a robot description file; errors name the file and the key.
+    pub fn load(path: &Path) -> Result<RobotDescription, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+        RobotDescription::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses a robot description; `origin` names it in messages.
+    pub fn parse(text: &str, origin: &str) -> Result<RobotDescription, String> {
+        let mut d: RobotDescription =
+            toml::from_str(text).map_err(|e| format!("{origin}: {}", e.to_string().trim_end()))?;
+        d.origin = origin.to_string();
+        let p = &d.plant;
+        for (key, x) in [("plant.crash_radius", p.crash_radius), ("plant.friction", p.friction)] {
+            if let Some(x) = x
+                && !(x.is_finite() && x >= 0.0)
+            {
+                return Err(format!("{origin}: {key} = {x}: must be finite and ≥ 0"));
+            }
+        }
+        if let Some(t) = p.sole_thickness
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(format!("{origin}: plant.sole_thickness = {t}: must be a positive length in metres"));
+        }
+        // The gains are checked whole, as the controller will read them.
+        d.passive_settings(None, &[]).map_err(|e| format!("{origin}: [gains]: {e}"))?;
+        Ok(d)
+    }
+
+    /// The IMU frame: the description's, else the model's only frame whose name contains `imu`
+    /// (any case), else the root link. Checked to be a model frame.
+    pub fn imu_frame(&self, model: &Model) -> Result<String, String> {
+        if let Some(f) = &self.imu_frame {
+            return match model.frame_id(f) {
+                Some(_) => Ok(f.clone()),
+                None => Err(format!("{}: imu_frame `{f}`: no such frame in the model `{}`", self.origin, model.name)),
+            };
+        }
+        Ok(derived_imu_frame(model))
+    }
+
+    /// The plant's settings for `feet`: [`PlantSettings::new`] with what the description sets.
+    pub fn plant_settings(&self, model: &Model, feet: Vec<crate::plant::FootSpec>) -> Result<PlantSettings, String> {
+        let mut s = PlantSettings::new(feet);
+        s.imu_frame = self.imu_frame(model)?;
+        let p = &self.plant;
+        if let Some(r) = p.crash_radius {
+            s.crash_radius = r;
+        }
+        if let Some(t) = p.sole_thickness {
+            s.sole = SoleShape::Box { thickness: t };
+        }
+        if let Some(f) = p.friction {
+            s.friction = f;
+        }
+        if let Some(n) = p.noslip_iterations {
+            s.noslip_iterations = n;
+        }
+        Ok(s)
+    }
+
+    /// The controller's gains: [`PassiveSettings::default`], then `[gains]`, then `file` and
+    /// `overrides` (`--gains FILE --gain k=v`).
+    pub fn passive_settings(&self, file: Option<&Path>, overrides: &[String]) -> Result<PassiveSettings, String> {
+        PassiveSettings::load_over(self.gains.clone(), file, overrides)
+    }
+}
