@@ -534,6 +534,14 @@ fn play_command(
             s.tick_us.p99,
             s.tick_us.max
         );
+        if let (Some(unplanned), Some(lip)) = (s.op_unplanned_steps, s.op_lip_cop_steps)
+            && unplanned + lip > 0
+        {
+            println!(
+                "optimal planning: {unplanned} of {} steps without a plan (Time Rescaling instead), {lip} planned on the LIP CoP: the full-body residual left no LIP-feasible nominal step (docs/rehabilitation-controller.md)",
+                s.per_step.len()
+            );
+        }
         if s.controller == "passive" {
             println!(
                 "local frame (plan re-anchored on each support footprint): heading drift up to {:.4} rad, footprints up to {:.3} m from the planned ones; estimated heading up to {:.4} rad from the true one",

@@ -293,6 +293,13 @@ pub struct PlaySummary {
     /// thesis (4.12)); absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub op_cop: Option<&'static str>,
+    /// `--controller op`: the steps Optimal Planning had no plan for (Time Rescaling instead),
+    /// and, with the full-body CoP, the steps it planned on the LIP CoP instead
+    /// (`StepRecord::op_lip_cop`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub op_unplanned_steps: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub op_lip_cop_steps: Option<usize>,
     pub per_double_support: Vec<DoubleSupportRecord>,
     /// Duration of every tick [µs] (fault monitor + estimator + controller), for `bench tick`; empty unless
     /// [`PlaySettings::keep_tick_times`] (a run otherwise keeps constant memory).
@@ -555,6 +562,8 @@ pub fn play(
         } else {
             "lip"
         }),
+        op_unplanned_steps: None,
+        op_lip_cop_steps: None,
         per_double_support: Vec::new(),
         tick_times_us: Vec::new(),
     };
@@ -916,6 +925,10 @@ pub fn play(
     if let Controller::Split(c) = &ctl {
         s.per_step = c.steps().to_vec();
         s.per_double_support = c.double_supports().to_vec();
+        if settings.kind == ControllerKind::Op {
+            s.op_unplanned_steps = Some(s.per_step.iter().filter(|r| !r.op_planned).count());
+            s.op_lip_cop_steps = Some(s.per_step.iter().filter(|r| r.op_lip_cop).count());
+        }
     }
     // Steps: single-support segments ended before the run did (for the split-leg controller,
     // the steps its schedule completed).

@@ -176,6 +176,11 @@ pub struct StepRecord {
     pub op_max_time_change_s: f64,
     pub op_empty_set_ticks: usize,
     pub op_planned: bool,
+    /// Optimal Planning with the full-body CoP (`RehabilitationSettings::full_body_cop`): the
+    /// step was planned on the thesis' LIP CoP (4.12) instead, its nominal motion not being
+    /// LIP-feasible once shifted by the full-body residual r(σ) (a robot whose legs swing the
+    /// CoP far from the pendulum's, e.g. the small biped of docs/your-robot.md).
+    pub op_lip_cop: bool,
 }
 
 /// Per double-support phase under the whole-body Virtual Guides (thesis Appendix B).
@@ -1274,6 +1279,7 @@ impl RehabilitationController {
         // propagated by the plan, Algorithm 1); from the nominal state if that is not feasible;
         // Time Rescaling for the step if neither is.
         let mut op_planned = false;
+        let mut op_lip_cop = false;
         if let Some(op) = self.op.as_mut() {
             op.active = None;
             if let Ok((nominal, origin)) =
@@ -1304,7 +1310,15 @@ impl RehabilitationController {
                         let _ = planner.set_cop_residual(&[]);
                     }
                     let r1 = planner.restart(NominalStep { initial: measured, ..step });
-                    let r2 = if r1.is_err() { planner.restart(step) } else { Ok(()) };
+                    let mut r2 = if r1.is_err() { planner.restart(step) } else { Ok(()) };
+                    // Neither is feasible with the full-body residual: the thesis' LIP CoP.
+                    if r1.is_err() && r2.is_err() && !residual.is_empty() && planner.set_cop_residual(&[]).is_ok() {
+                        r2 = planner.restart(NominalStep { initial: measured, ..step });
+                        if r2.is_err() {
+                            r2 = planner.restart(step);
+                        }
+                        op_lip_cop = r2.is_ok();
+                    }
                     if r1.is_ok() || r2.is_ok() {
                         op.active = Some(i);
                         op.origin = origin;
@@ -1320,6 +1334,7 @@ impl RehabilitationController {
             nominal_duration_s: duration,
             length: self.path.length(),
             op_planned,
+            op_lip_cop,
             ..StepRecord::default()
         });
         self.split = Some(Split {
