@@ -1,5 +1,5 @@
 //! Regression of the committed gaits (`generated/flatfoot.bin`,
-//! `generated/footrolling.bin`): each passes the independent check, and
+//! `generated/footrolling.bin`, the patients' and the small biped's): each passes the independent check, and
 //! solving its problem again from scratch gives a feasible gait with the
 //! same objective and the same knots.
 
@@ -20,14 +20,17 @@ fn root() -> PathBuf {
 }
 
 fn regenerates(name: &str) {
-    let problem = Problem::load(&root().join(format!("problems/{name}.toml"))).unwrap();
-    let committed =
-        Artifact::read_for_model(root().join(format!("generated/{name}.bin")), problem.urdf_text.as_bytes())
-            .unwrap_or_else(|e| panic!("generated/{name}.bin is not readable for the reference model: {e}"));
+    regenerates_from(&format!("problems/{name}.toml"), &format!("generated/{name}.bin"));
+}
+
+fn regenerates_from(problem_path: &str, artifact_path: &str) {
+    let problem = Problem::load(&root().join(problem_path)).unwrap();
+    let committed = Artifact::read_for_model(root().join(artifact_path), problem.urdf_text.as_bytes())
+        .unwrap_or_else(|e| panic!("{artifact_path} is not readable for the problem's model: {e}"));
     assert_eq!(
         committed.problem_toml, problem.text,
-        "generated/{name}.bin was generated from another problems/{name}.toml: regenerate it \
-         (exo-opt generate problems/{name}.toml)"
+        "{artifact_path} was generated from another {problem_path}: regenerate it \
+         (exo-opt generate {problem_path} -o {artifact_path})"
     );
     let report = check(&committed, &CheckSettings::default()).unwrap();
     assert!(report.feasible, "{}", report.to_text());
@@ -57,6 +60,13 @@ fn solves_again(problem: &Problem, start: Option<&Artifact>, committed: &Artifac
 #[test]
 fn committed_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
     regenerates("flatfoot");
+}
+
+/// The second biped (docs/your-robot.md): another robot, its soles placed on its feet by the
+/// problem, solved by the same optimizer.
+#[test]
+fn committed_minibiped_flatfoot_is_feasible_and_regenerates_with_the_same_objective() {
+    regenerates_from("problems/minibiped/flatfoot.toml", "generated/minibiped-flatfoot.bin");
 }
 
 #[test]

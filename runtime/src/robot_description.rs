@@ -89,19 +89,10 @@ impl RobotDescription {
         let mut d: RobotDescription =
             toml::from_str(text).map_err(|e| format!("{origin}: {}", e.to_string().trim_end()))?;
         d.origin = origin.to_string();
-        let p = &d.plant;
-        for (key, x) in [("plant.crash_radius", p.crash_radius), ("plant.friction", p.friction)] {
-            if let Some(x) = x
-                && !(x.is_finite() && x >= 0.0)
-            {
-                return Err(format!("{origin}: {key} = {x}: must be finite and ≥ 0"));
-            }
-        }
-        if let Some(t) = p.sole_thickness
-            && !(t.is_finite() && t > 0.0)
-        {
-            return Err(format!("{origin}: plant.sole_thickness = {t}: must be a positive length in metres"));
-        }
+        // The plant's values are checked as the plant will read them.
+        let mut plant = PlantSettings::new(vec![]);
+        d.apply_plant(&mut plant);
+        plant.validate().map_err(|e| format!("{origin}: [plant]: {e}"))?;
         // The gains are checked whole, as the controller will read them.
         d.passive_settings(None, &[]).map_err(|e| format!("{origin}: [gains]: {e}"))?;
         Ok(d)
@@ -123,6 +114,11 @@ impl RobotDescription {
     pub fn plant_settings(&self, model: &Model, feet: Vec<crate::plant::FootSpec>) -> Result<PlantSettings, String> {
         let mut s = PlantSettings::new(feet);
         s.imu_frame = self.imu_frame(model)?;
+        self.apply_plant(&mut s);
+        Ok(s)
+    }
+
+    fn apply_plant(&self, s: &mut PlantSettings) {
         let p = &self.plant;
         if let Some(r) = p.crash_radius {
             s.crash_radius = r;
@@ -136,7 +132,6 @@ impl RobotDescription {
         if let Some(n) = p.noslip_iterations {
             s.noslip_iterations = n;
         }
-        Ok(s)
     }
 
     /// The controller's gains: [`PassiveSettings::default`], then `[gains]`, then `file` and

@@ -3,7 +3,7 @@
 //! plant perturbations (`PlantPerturbations::from_toml_str` on a file covering every table, and
 //! the `--perturb key=value` overrides through `PlantPerturbations::load`) and the passive
 //! controller's gains (`PassiveSettings::load` on a file holding every field, and `--gain`
-//! overrides), and campaign files (`campaign::Campaign::from_toml_str` on the shipped ones). Mutations: numbers replaced by NaN, ±inf, huge, negative, zero or values of the
+//! overrides), robot descriptions (`RobotDescription::parse` on the committed ones), and campaign files (`campaign::Campaign::from_toml_str` on the shipped ones). Mutations: numbers replaced by NaN, ±inf, huge, negative, zero or values of the
 //! wrong type, keys replaced, lines deleted, duplicated or moved, unknown keys and tables,
 //! truncations, byte garbage. Properties: no panic, no case slower than the limit, every error
 //! names the file or the override, and what is accepted can be used (a patient's phase, step end
@@ -246,6 +246,40 @@ fn fuzz_passive_gains() {
     let seeds = vec![b"dcm_kp=[2.0, 2.0]\nfeet_kp=300\npd_kp=2500".to_vec(), b"feedforward=false\ndt=0.002".to_vec()];
     run_campaign("passive-gain-overrides", &seeds, 3000, &check_overrides);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Robot descriptions (`RobotDescription::parse`, seeds the two committed files): accepted ones
+/// give plant settings and gains that validate, for the Atalante model.
+#[test]
+fn fuzz_robot_description() {
+    use exo_run::robot_description::RobotDescription;
+    let origin = "robot.toml";
+    // Atalante's model with the small biped's IMU frame too, so that both seeds are accepted.
+    let mut model =
+        exo_model::load_urdf(&root().join("atalante/atalante_patient.urdf"), exo_model::BaseKind::Floating).unwrap();
+    model.add_frame("torso_imu", 0, exo_model::spatial::Transform::identity()).unwrap();
+    let seeds: Vec<Vec<u8>> = ["atalante/robot.toml", "minibiped/robot.toml"]
+        .iter()
+        .map(|p| std::fs::read(root().join(p)).unwrap())
+        .chain([b"imu_frame = \"back_imu\"\n[gains]\nadmittance = [20.0, 25.0]\npd_kp = 3000.0\n".to_vec()])
+        .collect();
+    let check = |b: &[u8]| -> Result<Outcome, String> {
+        let text = String::from_utf8_lossy(b);
+        match RobotDescription::parse(&text, origin) {
+            Ok(d) => {
+                d.passive_settings(None, &[]).map_err(|e| format!("accepted but its gains fail: {e}"))?;
+                // An IMU frame that the model lacks is refused when the plant is built, naming it.
+                match d.plant_settings(&model, vec![]) {
+                    Ok(s) if s.validate().is_ok() => Ok(Outcome::Accepted),
+                    Ok(s) => Err(format!("accepted but the plant settings are invalid: {:?}", s.validate())),
+                    Err(e) if e.contains(origin) && e.contains("imu_frame") => Ok(Outcome::Refused),
+                    Err(e) => Err(format!("plant settings refused without naming the file and key: {e}")),
+                }
+            }
+            Err(e) => fuzz::refused(&e, origin),
+        }
+    };
+    run_campaign("robot-description", &seeds, 3000, &check);
 }
 
 #[test]

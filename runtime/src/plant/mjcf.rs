@@ -350,7 +350,16 @@ pub fn crash_radii(model: &Model, settings: &PlantSettings) -> Vec<f64> {
     (0..model.joints.len())
         .map(|b| {
             let h = data.o_x_i[b].trans.0[2] - lowest;
-            if h.is_finite() && h > 0.0 { settings.crash_radius.min(0.5 * h) } else { 0.0 }
+            // Half the height, unless that is the full radius but for rounding (a joint exactly
+            // twice the radius above the soles keeps it, bit for bit).
+            let half = 0.5 * h;
+            if !(h.is_finite() && h > 0.0) {
+                0.0
+            } else if half >= settings.crash_radius * (1.0 - 1e-9) {
+                settings.crash_radius
+            } else {
+                half
+            }
         })
         .collect()
 }

@@ -1,0 +1,174 @@
+//! Bring your own biped (docs/your-robot.md): the small biped of problems/minibiped (39 kg,
+//! hips yaw-roll-pitch, pitch-roll ankles, soles placed on its feet by the problem, force
+//! sensors at the sole corners, an IMU frame of its own) walks 10 s in closed loop from its own
+//! files with every controller; what the runtime derives for a robot without a description is
+//! what the committed descriptions write out; and no Atalante name or number is left in the
+//! optimizer's or the runtime's code.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use exo_model::{BaseKind, Data, forward_kinematics, frame_placement, parse_urdf};
+use exo_run::play::{ControllerKind, PlaySettings, feet_of, play, read_artifact};
+use exo_run::robot_description::RobotDescription;
+use exo_run::simulated_patient::SimulatedPatient;
+
+use common::root;
+
+const ARTIFACT: &str = "generated/minibiped-flatfoot.bin";
+
+fn minibiped() -> (exo_model::artifact::Artifact, exo_model::Model) {
+    let art = read_artifact(&root().join(ARTIFACT), None).unwrap();
+    let model = parse_urdf(&art.model_urdf, ARTIFACT, BaseKind::Floating).unwrap();
+    (art, model)
+}
+
+fn description(dir: &str) -> RobotDescription {
+    RobotDescription::load(&root().join(format!("problems/{dir}/robot.toml"))).unwrap()
+}
+
+#[test]
+fn the_small_biped_walks_ten_seconds_with_every_controller_from_its_own_files() {
+    let (art, model) = minibiped();
+    assert!(model.mass < 50.0, "{}", model.mass);
+    let robot = description("minibiped");
+    let slow = SimulatedPatient::load(&root().join("problems/minibiped/slow_down.toml")).unwrap();
+    let cases = [
+        (ControllerKind::Passive, SimulatedPatient::Nominal),
+        (ControllerKind::Tr, SimulatedPatient::Nominal),
+        (ControllerKind::Op, SimulatedPatient::Nominal),
+        (ControllerKind::Tr, slow.clone()),
+        (ControllerKind::Op, slow),
+    ];
+    for (kind, patient) in cases {
+        let settings = PlaySettings {
+            duration: 10.0,
+            kind,
+            patient: patient.clone(),
+            controller: robot.passive_settings(None, &[]).unwrap(),
+            robot_description: robot.clone(),
+            ..PlaySettings::default()
+        };
+        let what = format!("{kind:?}, {}", if patient == SimulatedPatient::Nominal { "nominal" } else { "slow-down" });
+        let s = play(art.clone(), ARTIFACT, &model, &settings).unwrap();
+        assert!(!s.fell && s.stopped.is_none() && s.diverged_at_s.is_none(), "{what}: {s:?}");
+        // 0.8 s steps: the walk is the whole gait cycles that fit in 10 s.
+        assert!(s.duration_s > 9.5, "{what}: {}", s.duration_s);
+        let steps = if patient == SimulatedPatient::Nominal { 11 } else { 8 };
+        assert!(s.steps >= steps, "{what}: {} steps", s.steps);
+        assert!(s.max_com_error_m < 0.03, "{what}: CoM error {}", s.max_com_error_m);
+        assert_eq!((s.torque_clamped_ticks, s.torque_non_finite_ticks, s.sot_fallbacks), (0, 0, 0), "{what}");
+        if kind == ControllerKind::Op {
+            // Every step planned (on the LIP CoP: the full-body residual of this robot's legs
+            // leaves no LIP-feasible nominal step, docs/rehabilitation-controller.md).
+            assert_eq!(s.op_unplanned_steps, Some(0), "{what}");
+            assert!(s.per_step.iter().all(|r| r.op_planned && r.op_retimed_ticks > 0 || !r.completed), "{what}");
+        }
+    }
+}
+
+#[test]
+fn what_the_runtime_derives_is_what_the_committed_descriptions_write() {
+    for (dir, artifact) in [("atalante", "generated/flatfoot.bin"), ("minibiped", ARTIFACT)] {
+        let art = read_artifact(&root().join(artifact), None).unwrap();
+        let mut model = parse_urdf(&art.model_urdf, artifact, BaseKind::Floating).unwrap();
+        let feet = feet_of(&art, artifact, &mut model).unwrap();
+        let written = description(dir);
+        let derived = RobotDescription::default();
+        assert_eq!(
+            derived.plant_settings(&model, feet.clone()).unwrap(),
+            written.plant_settings(&model, feet).unwrap(),
+            "{dir}"
+        );
+        assert_eq!(derived.passive_settings(None, &[]).unwrap(), written.passive_settings(None, &[]).unwrap());
+    }
+    // A robot with no IMU-named frame: the root link; with two, the root link too.
+    let mut model = common::model();
+    assert_eq!(exo_run::robot_description::derived_imu_frame(&model), "back_imu");
+    model.add_frame("chest_imu", 0, exo_model::spatial::Transform::identity()).unwrap();
+    assert_eq!(exo_run::robot_description::derived_imu_frame(&model), model.root_link);
+}
+
+#[test]
+fn crash_spheres_clear_the_ground_on_a_small_robot() {
+    // The ankles of the small biped are 5.5 cm above its soles: a 5 cm sphere there would be on
+    // the ground; each sphere is at most half its joint's height (here 2.75 cm at the ankles).
+    let (art, mut model) = minibiped();
+    let feet = feet_of(&art, ARTIFACT, &mut model).unwrap();
+    let settings = RobotDescription::default().plant_settings(&model, feet.clone()).unwrap();
+    let radii = exo_run::plant::mjcf::crash_radii(&model, &settings);
+    let mut data = Data::new(&model);
+    forward_kinematics(&model, &mut data, &model.neutral());
+    let sole_z = feet
+        .iter()
+        .map(|f| frame_placement(&model, &data, model.frame_id(&f.frame).unwrap()).trans.0[2])
+        .fold(f64::INFINITY, f64::min);
+    for (b, j) in model.joints.iter().enumerate() {
+        let h = data.o_x_i[b].trans.0[2] - sole_z;
+        assert!(radii[b] <= 0.05 + 1e-15 && radii[b] <= 0.5 * h + 1e-12, "{}: r {} at height {h}", j.link, radii[b]);
+    }
+    let ankle = model.joints.iter().position(|j| j.name == "left_ankle_pitch").unwrap();
+    assert!((radii[ankle] - 0.0275).abs() < 1e-9, "{}", radii[ankle]);
+    // Atalante's are all 5 cm but the feet's (none): what they were before the derivation.
+    let (art, mut model) = common::flatfoot();
+    let feet = feet_of(&art, "flatfoot.bin", &mut model).unwrap();
+    let settings = RobotDescription::default().plant_settings(&model, feet).unwrap();
+    let radii = exo_run::plant::mjcf::crash_radii(&model, &settings);
+    let links: Vec<(&str, f64)> = model.joints.iter().map(|j| j.link.as_str()).zip(radii.iter().copied()).collect();
+    assert!(links.iter().all(|&(l, r)| r == 0.05 || l.ends_with("foot")), "{links:?}");
+}
+
+/// Code lines (comments aside) of every `.rs` file under `dir`.
+fn code_lines(dir: &Path, out: &mut Vec<(PathBuf, usize, String)>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            code_lines(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            for (i, l) in std::fs::read_to_string(&p).unwrap().lines().enumerate() {
+                let code = l.split("//").next().unwrap_or("");
+                if !code.trim().is_empty() {
+                    out.push((p.clone(), i + 1, code.to_string()));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn no_atalante_name_or_number_in_the_optimizer_or_the_runtime() {
+    let mut lines = Vec::new();
+    for d in ["runtime/src", "optimizer/src"] {
+        code_lines(&root().join(d), &mut lines);
+    }
+    assert!(lines.len() > 10_000, "{} code lines: the walk missed the sources", lines.len());
+    // Atalante's frames, links and joints (problems/atalante/README.md), and the numbers its
+    // controller was once tuned with.
+    let names = [
+        "back_imu",
+        "left_sole",
+        "right_sole",
+        "_front_left",
+        "_back_right",
+        "hip_frontal",
+        "hip_transverse",
+        "hip_sagittal",
+        "ankle_henke",
+        "ankle_sagittal",
+        "atalante",
+        "5000.0",
+        "5e3",
+    ];
+    let found: Vec<String> = lines
+        .iter()
+        .filter_map(|(p, n, l)| {
+            let lower = l.to_ascii_lowercase();
+            names
+                .iter()
+                .find(|x| lower.contains(&x.to_ascii_lowercase()))
+                .map(|x| format!("{}:{n}: `{x}` in {}", p.display(), l.trim()))
+        })
+        .collect();
+    assert!(found.is_empty(), "{}", found.join("\n"));
+}
