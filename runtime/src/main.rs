@@ -300,9 +300,11 @@ enum BenchCommand {
         ticks_csv: Option<std::path::PathBuf>,
     },
     /// Solve time of the hierarchical Stack-of-Tasks solver on stacks shaped
-    /// like SoT₁ (thesis §2.3.3): n = 18 accelerations; level 0 both feet
-    /// poses (12 rows), level 1 horizontal CoM acceleration (2), level 2 back
-    /// orientation (3), level 3 joint posture (12); bounds on all 18.
+    /// like SoT₁ (thesis §2.3.3) for a biped of `--actuated` joints: n = 6 +
+    /// actuated accelerations (18 by default); level 0 both feet poses (12
+    /// rows), level 1 horizontal CoM acceleration (2), level 2 back
+    /// orientation (3), level 3 joint posture (one row per actuated joint);
+    /// bounds on all n.
     ///
     /// Random dense Jacobians and targets, `stacks` different stacks each
     /// solved `repeats` times; per stack the fastest solve is kept (the work
@@ -321,6 +323,10 @@ enum BenchCommand {
         /// Seed of the random stacks.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Actuated joints of the biped the stacks are shaped for (n = 6 + this); 12 is
+        /// Atalante's and the small biped's (docs/your-robot.md).
+        #[arg(long, default_value_t = 12)]
+        actuated: usize,
     },
 }
 
@@ -1002,22 +1008,25 @@ struct Sot1Stack {
     upper: Vec<f64>,
 }
 
-fn sot1_stack(rng: &mut BenchRng) -> Sot1Stack {
-    const N: usize = 18;
+/// A random stack shaped like SoT₁ for a floating-base biped with `actuated` joints: n = 6 +
+/// actuated accelerations; both feet poses (12 rows), horizontal CoM (2), back orientation (3),
+/// the posture of every actuated joint.
+fn sot1_stack(rng: &mut BenchRng, actuated: usize) -> Sot1Stack {
+    let n = 6 + actuated;
     let mut levels = Vec::new();
     for rows in [12, 2, 3] {
-        let a = (0..rows * N).map(|_| rng.range(-1.0, 1.0)).collect();
+        let a = (0..rows * n).map(|_| rng.range(-1.0, 1.0)).collect();
         let b = (0..rows).map(|_| rng.range(-2.0, 2.0)).collect();
         levels.push((a, b));
     }
-    // Posture of the 12 actuated joints (coordinates 6..18).
-    let mut a = vec![0.0; 12 * N];
-    for i in 0..12 {
-        a[i * N + 6 + i] = 1.0;
+    // Posture of the actuated joints (coordinates 6..n).
+    let mut a = vec![0.0; actuated * n];
+    for i in 0..actuated {
+        a[i * n + 6 + i] = 1.0;
     }
-    levels.push((a, (0..12).map(|_| rng.range(-4.0, 4.0)).collect()));
-    let lower = (0..N).map(|_| -rng.range(0.5, 3.0)).collect();
-    let upper = (0..N).map(|_| rng.range(0.5, 3.0)).collect();
+    levels.push((a, (0..actuated).map(|_| rng.range(-4.0, 4.0)).collect()));
+    let lower = (0..n).map(|_| -rng.range(0.5, 3.0)).collect();
+    let upper = (0..n).map(|_| rng.range(0.5, 3.0)).collect();
     Sot1Stack { levels, lower, upper }
 }
 
@@ -1030,16 +1039,20 @@ fn stats(samples: &mut [f64]) -> serde_json::Value {
     })
 }
 
-fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Result<()> {
+fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64, actuated: usize) -> anyhow::Result<()> {
     use exo_run::stack_of_tasks::{
         HardConstraints, HierarchicalSolver, Level, SotDims, SotSettings, SotStatus, StackProblem,
     };
     if stacks == 0 || repeats == 0 {
         anyhow::bail!("--stacks and --repeats must be at least 1");
     }
+    if !(1..=200).contains(&actuated) {
+        anyhow::bail!("--actuated {actuated}: must be in [1, 200]");
+    }
+    let n = 6 + actuated;
     let mut rng = BenchRng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
-    let data: Vec<Sot1Stack> = (0..stacks).map(|_| sot1_stack(&mut rng)).collect();
-    let dims = SotDims { n: 18, max_levels: 4, max_eq_rows: 12, max_ineq_rows: 0, max_hard_rows: 0 };
+    let data: Vec<Sot1Stack> = (0..stacks).map(|_| sot1_stack(&mut rng, actuated)).collect();
+    let dims = SotDims { n, max_levels: 4, max_eq_rows: actuated.max(12), max_ineq_rows: 0, max_hard_rows: 0 };
     let mut solver = HierarchicalSolver::new(dims, SotSettings::default());
     let (mut fastest, mut raw) = (Vec::with_capacity(stacks), Vec::with_capacity(stacks * repeats));
     let (mut max_qp, mut max_qp_iter, mut max_prox, mut active_bounds) = (0, 0, 0, 0usize);
@@ -1047,7 +1060,7 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
     for s in &data {
         let levels: Vec<Level<'_>> = s.levels.iter().map(|(a, b)| Level::equalities(a, b)).collect();
         let problem = StackProblem {
-            n: 18,
+            n,
             hard: HardConstraints { lower: &s.lower, upper: &s.upper, ..HardConstraints::default() },
             levels: &levels,
         };
@@ -1067,7 +1080,7 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
         max_qp_iter = max_qp_iter.max(info.qp_iterations);
         max_prox = max_prox.max(info.proximal_iterations);
         let x = solver.solution();
-        active_bounds += (0..18).filter(|&i| x[i] <= s.lower[i] + 1e-9 || x[i] >= s.upper[i] - 1e-9).count();
+        active_bounds += (0..n).filter(|&i| x[i] <= s.lower[i] + 1e-9 || x[i] >= s.upper[i] - 1e-9).count();
     }
     let (per, all) = (stats(&mut fastest), stats(&mut raw));
     let mean_active = active_bounds as f64 / stacks as f64;
@@ -1076,7 +1089,7 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
             "{}",
             serde_json::json!({
                 "statistic": "per stack the fastest of `repeats` solves; mean/p50/p99/max over the stacks",
-                "per_stack": per, "raw": all, "stacks": stacks, "repeats": repeats, "seed": seed,
+                "per_stack": per, "raw": all, "stacks": stacks, "repeats": repeats, "seed": seed, "n": n,
                 "not_solved": not_solved, "max_qp_solves": max_qp, "max_qp_iterations": max_qp_iter,
                 "max_proximal_iterations": max_prox, "mean_active_bounds": mean_active,
             })
@@ -1092,7 +1105,7 @@ fn bench_sot(json: bool, stacks: usize, repeats: usize, seed: u64) -> anyhow::Re
             )
         };
         println!(
-            "bench sot: hierarchical solver, SoT1-shaped stacks (n = 18; 12, 2, 3, 12 rows; 18 bounds), \
+            "bench sot: hierarchical solver, SoT1-shaped stacks (n = {n}; 12, 2, 3, {actuated} rows; {n} bounds), \
              {stacks} random stacks x {repeats} solves"
         );
         println!("  per stack, fastest of the {repeats} solves:");
@@ -1141,8 +1154,8 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchCommand::Tick { artifact, repeats, json, controller, patient } } => {
             report(bench_tick(&artifact, repeats.max(1), json, controller, patient.as_deref()))
         }
-        Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed } } => {
-            report(bench_sot(json, stacks, repeats, seed))
+        Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed, actuated } } => {
+            report(bench_sot(json, stacks, repeats, seed, actuated))
         }
     }
 }
