@@ -84,11 +84,12 @@ fn placement(offset: [f64; 3], rpy: [f64; 3]) -> Transform<f64> {
     Transform { rot: Mat3::from_rpy(rpy[0], rpy[1], rpy[2]), trans: Vec3(offset) }
 }
 
-/// Reads `[feet]` from a problem's TOML text: the feet in the table's (sorted) order.
+/// Reads `[feet]` from a problem's TOML text: the feet in the table's (sorted) order; none when
+/// the problem has no `[feet]` (an artifact written without sole data still plots).
 pub fn parse(problem_toml: &str) -> Result<Vec<(String, FootSpec)>, String> {
     // Only `[feet]` is read here; the rest of the table belongs to the optimizer's reader.
     let table: toml::Table = toml::from_str(problem_toml).map_err(|e| e.to_string())?;
-    let Some(feet) = table.get("feet") else { return Err("no [feet] table".into()) };
+    let Some(feet) = table.get("feet") else { return Ok(Vec::new()) };
     let feet: std::collections::BTreeMap<String, FootSpec> =
         feet.clone().try_into().map_err(|e: toml::de::Error| format!("[feet]: {}", e.message()))?;
     Ok(feet.into_iter().collect())

@@ -13,6 +13,8 @@
 //!
 //! ```toml
 //! imu_frame = "back_imu"
+//! [locked_joints]          # held in the plant at these angles [rad]
+//! waist = 0.0
 //! [plant]
 //! crash_radius = 0.05      # m, the largest crash sphere
 //! sole_thickness = 0.02    # m, the sole collision box
@@ -68,6 +70,10 @@ pub struct RobotDescription {
     pub imu_frame: Option<String>,
     #[serde(default)]
     pub plant: PlantDescription,
+    /// Actuated joints the plant holds at a fixed angle [rad] (`[locked_joints] waist = 0.0`):
+    /// [`PlantSettings::locked_joints`]. Default none.
+    #[serde(default)]
+    pub locked_joints: std::collections::BTreeMap<String, f64>,
     /// The controller's gains over [`PassiveSettings::default`] (`--gains FILE` and `--gain k=v`
     /// apply over these).
     #[serde(default)]
@@ -132,6 +138,7 @@ impl RobotDescription {
         if let Some(n) = p.noslip_iterations {
             s.noslip_iterations = n;
         }
+        s.locked_joints = self.locked_joints.iter().map(|(k, v)| (k.clone(), *v)).collect();
     }
 
     /// The controller's gains: [`PassiveSettings::default`], then `[gains]`, then `file` and

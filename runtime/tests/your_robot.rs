@@ -172,3 +172,59 @@ fn no_atalante_name_or_number_in_the_optimizer_or_the_runtime() {
         .collect();
     assert!(found.is_empty(), "{}", found.join("\n"));
 }
+
+#[test]
+fn a_locked_joint_holds_its_angle_under_any_torque_and_the_walk_goes_on() {
+    use exo_run::plant::{Plant, PlantPerturbations};
+    let (art, mut model) = minibiped();
+    let feet = feet_of(&art, ARTIFACT, &mut model).unwrap();
+    let pb = exo_run::playback::Playback::new(art.clone(), 10.0, ARTIFACT).unwrap();
+    let mut r = pb.reference();
+    pb.sample_into(0.0, &mut r);
+    let yaw = model.joint_id("left_hip_yaw").unwrap();
+    let yaw_act = model.actuated().position(|j| j.idx == yaw).unwrap();
+    let lock = r.q[yaw];
+    // The same ±40 N·m square wave on the hip yaw, locked and free.
+    let run = |locked: bool| {
+        let text = if locked { format!("[locked_joints]\nleft_hip_yaw = {lock}\n") } else { String::new() };
+        let d = RobotDescription::parse(&text, "locked.toml").unwrap();
+        let settings = d.plant_settings(&model, feet.clone()).unwrap();
+        let mut plant = Plant::new(&model, None, settings, PlantPerturbations::default()).unwrap();
+        plant.reset(&r.q, &r.v).unwrap();
+        let mut tau = vec![0.0; model.actuated().count()];
+        let mut worst: f64 = 0.0;
+        for k in 0..200 {
+            tau[yaw_act] = if (k / 25) % 2 == 0 { 40.0 } else { -40.0 };
+            plant.step(&tau).unwrap();
+            worst = worst.max((plant.q()[yaw] - lock).abs());
+        }
+        worst
+    };
+    let (locked, free) = (run(true), run(false));
+    eprintln!("hip yaw under a ±40 N·m square wave for 0.2 s: locked {locked:.2e} rad, free {free:.3} rad");
+    assert!(locked < 2e-3, "locked: the hip yaw moved {locked} rad");
+    assert!(free > 50.0 * locked && free > 0.05, "free: {free} rad (locked {locked})");
+    // Locked, the small biped still walks its gait (the gait barely turns its hips).
+    let text = format!(
+        "[locked_joints]\nleft_hip_yaw = {lock}\nright_hip_yaw = {}\n",
+        r.q[model.joint_id("right_hip_yaw").unwrap()]
+    );
+    let d = RobotDescription::parse(&text, "locked.toml").unwrap();
+    let settings = PlaySettings { duration: 10.0, robot_description: d, ..PlaySettings::default() };
+    let s = play(art.clone(), ARTIFACT, &model, &settings).unwrap();
+    assert!(!s.fell && s.stopped.is_none() && s.steps >= 11, "{s:?}");
+    // A joint the model lacks, or an angle outside the joint's limits, is refused naming it.
+    for (text, what) in
+        [("[locked_joints]\nwaist = 0.0\n", "`waist`"), ("[locked_joints]\nleft_knee = 3.0\n", "outside its limits")]
+    {
+        let d = RobotDescription::parse(text, "locked.toml").unwrap();
+        let settings = PlaySettings { duration: 1.0, robot_description: d, ..PlaySettings::default() };
+        let e = play(art.clone(), ARTIFACT, &model, &settings).unwrap_err().to_string();
+        assert!(e.contains(what) && e.contains("locked joint"), "{e}");
+    }
+    assert!(
+        RobotDescription::parse("[locked_joints]\nleft_knee = nan\n", "locked.toml")
+            .unwrap_err()
+            .contains("locked.toml")
+    );
+}

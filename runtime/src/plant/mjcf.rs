@@ -91,6 +91,10 @@ pub struct PlantSettings {
     /// model's neutral configuration, so that it clears the ground while the robot stands,
     /// however small the robot ([`crash_radii`]).
     pub crash_radius: f64,
+    /// Actuated joints held at a fixed angle [rad] in the plant (an equality constraint): arms, a
+    /// waist, any joint the gait does not move and the robot file says to lock. Their actuators
+    /// stay (a torque on a locked joint acts on both its bodies and cancels). Default none.
+    pub locked_joints: Vec<(String, f64)>,
     /// The IMU frame (thesis §2.1.2: an IMU on the back). Default empty: the one the model
     /// implies ([`crate::robot_description::derived_imu_frame`]).
     pub imu_frame: String,
@@ -108,6 +112,7 @@ impl PlantSettings {
             sole: SoleShape::Box { thickness: 0.02 },
             crash_radius: 0.05,
             imu_frame: String::new(),
+            locked_joints: Vec::new(),
         }
     }
     /// Duration of one control tick (s).
@@ -125,6 +130,9 @@ impl PlantSettings {
         }
         if !(self.friction.is_finite() && self.friction > 0.0) {
             return bad(format!("friction {} must be positive", self.friction));
+        }
+        if let Some((name, a)) = self.locked_joints.iter().find(|(_, a)| !a.is_finite()) {
+            return bad(format!("locked joint `{name}`: angle {a} must be finite"));
         }
         if self.noslip_iterations > 1000 {
             return bad(format!("noslip_iterations {} must be at most 1000", self.noslip_iterations));
@@ -316,6 +324,22 @@ pub fn generate(model: &Model, settings: &PlantSettings) -> Result<String, Plant
         let _ = writeln!(x, "    <motor name=\"{name}\" joint=\"{name}\" gear=\"1\"{range}/>");
     }
     let _ = writeln!(x, "  </actuator>");
+    if !settings.locked_joints.is_empty() {
+        let _ = writeln!(x, "  <equality>");
+        for (name, angle) in &settings.locked_joints {
+            let j = model.joint_id(name).map(|j| &model.joints[j]).filter(|j| !j.is_base).ok_or_else(|| {
+                PlantError::Model(format!("locked joint `{name}`: no such actuated joint in the model"))
+            })?;
+            if !(angle.is_finite() && *angle >= j.limits.lower && *angle <= j.limits.upper) {
+                return Err(PlantError::Model(format!(
+                    "locked joint `{name}`: {angle} rad is outside its limits [{}, {}]",
+                    j.limits.lower, j.limits.upper
+                )));
+            }
+            let _ = writeln!(x, "    <joint joint1=\"{}\" polycoef=\"{} 0 0 0 0\"/>", xml_escape(name), fmt(*angle));
+        }
+        let _ = writeln!(x, "  </equality>");
+    }
     let imu = xml_escape(&imu_frame);
     let _ = writeln!(x, "  <sensor>");
     let _ = writeln!(x, "    <framequat name=\"{}\" objtype=\"site\" objname=\"{imu}\"/>", names::IMU_QUAT);
