@@ -270,6 +270,9 @@ enum BenchCommand {
         /// The simulated patient of `--controller tr` (problems/patients/).
         #[arg(long)]
         patient: Option<std::path::PathBuf>,
+        /// The robot description (docs/your-robot.md); derived from the model when absent.
+        #[arg(long)]
+        robot: Option<std::path::PathBuf>,
     },
     /// Per-tick time of the Optimal Planning query (Algorithm 1).
     ///
@@ -347,11 +350,21 @@ fn bench_tick(
     json: bool,
     controller: ControllerArg,
     patient: Option<&std::path::Path>,
+    robot: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let origin = path.display().to_string();
     let art = exo_run::play::read_artifact(path, None)?;
     let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
-    let mut settings = exo_run::play::PlaySettings { keep_tick_times: true, ..Default::default() };
+    let robot_description = match robot {
+        Some(p) => exo_run::robot_description::RobotDescription::load(p).map_err(anyhow::Error::msg)?,
+        None => Default::default(),
+    };
+    let mut settings = exo_run::play::PlaySettings {
+        keep_tick_times: true,
+        controller: robot_description.passive_settings(None, &[]).map_err(anyhow::Error::msg)?,
+        robot_description,
+        ..Default::default()
+    };
     if controller != ControllerArg::Passive {
         settings.kind = if controller == ControllerArg::Op {
             exo_run::play::ControllerKind::Op
@@ -1151,8 +1164,8 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchCommand::Op { json, repeats, stress, nodes, artifact, ticks_csv } } => {
             report(bench_op(json, repeats, stress, nodes, artifact.as_deref(), ticks_csv.as_deref()))
         }
-        Command::Bench { what: BenchCommand::Tick { artifact, repeats, json, controller, patient } } => {
-            report(bench_tick(&artifact, repeats.max(1), json, controller, patient.as_deref()))
+        Command::Bench { what: BenchCommand::Tick { artifact, repeats, json, controller, patient, robot } } => {
+            report(bench_tick(&artifact, repeats.max(1), json, controller, patient.as_deref(), robot.as_deref()))
         }
         Command::Bench { what: BenchCommand::Sot { json, stacks, repeats, seed, actuated } } => {
             report(bench_sot(json, stacks, repeats, seed, actuated))
