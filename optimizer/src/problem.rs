@@ -263,6 +263,11 @@ pub struct ProblemSpec {
     #[serde(default)]
     pub ipopt: toml::Table,
     pub domains: Vec<DomainSpec>,
+    /// The runtime's robot description (docs/your-robot.md), carried by the artifact inside
+    /// the embedded problem so that `exo-run` needs no `--robot`; not read by the optimizer
+    /// (`exo-run` checks it when it plays the artifact).
+    #[serde(default)]
+    pub robot: Option<toml::Table>,
 }
 
 /// A foot resolved against the model.

@@ -134,3 +134,20 @@ fn the_symmetry_tolerance_is_a_checked_problem_setting() {
     assert_eq!(pb.spec.symmetry.tolerance, 1e-4);
     assert_eq!(pb.symmetry, Problem::parse(footrolling_text().0, &path).unwrap().symmetry);
 }
+
+/// A problem may carry the runtime's robot description (`[robot]`, docs/your-robot.md): the
+/// optimizer keeps it for the artifact and solves the same problem.
+#[test]
+fn a_robot_table_is_carried_not_read() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../problems/minibiped/flatfoot.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let plain = Problem::parse(text.clone(), &path).unwrap();
+    let with = Problem::parse(
+        format!("{text}\n[robot]\nimu_frame = \"torso_imu\"\n[robot.plant]\ncrash_radius = 0.04\n"),
+        &path,
+    )
+    .unwrap();
+    assert!(with.text.contains("[robot]"));
+    assert_eq!(with.model.frames.len(), plain.model.frames.len());
+    assert_eq!(with.feet.len(), plain.feet.len());
+}

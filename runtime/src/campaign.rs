@@ -149,8 +149,9 @@ pub struct Campaign {
     /// Resolved against the campaign file's directory.
     pub artifact: PathBuf,
     pub robot_model: Option<PathBuf>,
-    /// The robot description (`robot = FILE`, docs/your-robot.md); derived when absent.
-    pub robot_description: crate::robot_description::RobotDescription,
+    /// The robot description (`robot = FILE`, docs/your-robot.md); when absent, the artifact's
+    /// own (a `[robot]` table of its problem), else derived.
+    pub robot_description: Option<crate::robot_description::RobotDescription>,
     pub controllers: Vec<ControllerKind>,
     pub duration: f64,
     pub seed: u64,
@@ -423,8 +424,8 @@ impl Campaign {
             artifact: resolve(&f.artifact),
             robot_model: f.robot_model.as_deref().map(resolve),
             robot_description: match f.robot.as_deref().map(resolve) {
-                Some(p) => crate::robot_description::RobotDescription::load(&p).map_err(bad)?,
-                None => Default::default(),
+                Some(p) => Some(crate::robot_description::RobotDescription::load(&p).map_err(bad)?),
+                None => None,
             },
             controllers,
             duration: f.duration,
@@ -521,6 +522,8 @@ pub struct Runner<'a> {
     pub artifact: &'a Artifact,
     pub model: &'a Model,
     pub robot: Option<&'a Model>,
+    /// The campaign's robot description, else the artifact's, else derived.
+    pub robot_description: crate::robot_description::RobotDescription,
     pub origin: &'a str,
 }
 
@@ -550,8 +553,8 @@ impl Runner<'_> {
             patient: run.cell.map_or(SimulatedPatient::Nominal, |c| self.campaign.patient(&c)),
             perturbations,
             robot: self.robot.cloned(),
-            robot_description: self.campaign.robot_description.clone(),
-            controller: match self.campaign.robot_description.passive_settings(None, &[]) {
+            robot_description: self.robot_description.clone(),
+            controller: match self.robot_description.passive_settings(None, &[]) {
                 Ok(c) => c,
                 Err(e) => return RunRow { error: Some(e), ..RunRow::of(run, Outcome::Error) },
             },
@@ -973,7 +976,20 @@ pub fn run_file(
         infeasible: plan.infeasible.clone(),
         shard: settings.shard,
     };
-    let runner = Runner { campaign, artifact: &artifact, model: &model, robot: robot.as_ref(), origin: &origin };
+    let robot_description = match &campaign.robot_description {
+        Some(d) => d.clone(),
+        None => crate::robot_description::RobotDescription::of_artifact(&artifact, &origin)
+            .map_err(setup)?
+            .unwrap_or_default(),
+    };
+    let runner = Runner {
+        campaign,
+        artifact: &artifact,
+        model: &model,
+        robot: robot.as_ref(),
+        robot_description,
+        origin: &origin,
+    };
     let summary = run_campaign(dir, &manifest, &plan.runs, settings, &|r| runner.run(r), progress, stop)?;
     if summary.complete && settings.shard.is_none() {
         report(dir)?;

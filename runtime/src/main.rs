@@ -54,7 +54,8 @@ struct WalkArgs {
     #[arg(long)]
     robot_model: Option<std::path::PathBuf>,
     /// The robot description (TOML beside the URDF: IMU frame, plant geometry, gains;
-    /// docs/your-robot.md), e.g. problems/atalante/robot.toml. Default: derived from the model.
+    /// docs/your-robot.md), e.g. problems/atalante/robot.toml. Default: the artifact's own (a
+    /// `[robot]` table of its problem), else derived from the model.
     #[arg(long)]
     robot: Option<std::path::PathBuf>,
     /// A perturbation as a TOML dotted key, over --perturb (repeatable),
@@ -355,10 +356,8 @@ fn bench_tick(
     let origin = path.display().to_string();
     let art = exo_run::play::read_artifact(path, None)?;
     let model = exo_model::parse_urdf(&art.model_urdf, &origin, exo_model::BaseKind::Floating)?;
-    let robot_description = match robot {
-        Some(p) => exo_run::robot_description::RobotDescription::load(p).map_err(anyhow::Error::msg)?,
-        None => Default::default(),
-    };
+    let robot_description =
+        exo_run::robot_description::RobotDescription::for_play(robot, &art, &origin).map_err(anyhow::Error::msg)?;
     let mut settings = exo_run::play::PlaySettings {
         keep_tick_times: true,
         controller: robot_description.passive_settings(None, &[]).map_err(anyhow::Error::msg)?,
@@ -451,10 +450,9 @@ fn play_setup(
     let model_origin = model.map_or_else(|| format!("{origin} (embedded model)"), |p| p.display().to_string());
     let model = exo_model::parse_urdf(urdf, &model_origin, exo_model::BaseKind::Floating)?;
     let perturbations = exo_run::plant::PlantPerturbations::load(perturb, &walk.set)?;
-    let robot_description = match &walk.robot {
-        Some(p) => exo_run::robot_description::RobotDescription::load(p).map_err(anyhow::Error::msg)?,
-        None => exo_run::robot_description::RobotDescription::default(),
-    };
+    let robot_description =
+        exo_run::robot_description::RobotDescription::for_play(walk.robot.as_deref(), &artifact, &origin)
+            .map_err(anyhow::Error::msg)?;
     let controller =
         robot_description.passive_settings(walk.gains.as_deref(), &walk.gain).map_err(anyhow::Error::msg)?;
     let kind = match walk.controller {

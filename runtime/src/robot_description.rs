@@ -1,7 +1,9 @@
 //! The runtime's description of the robot (docs/your-robot.md): what the URDF does not say and
 //! the closed loop needs — the IMU frame (thesis §2.1.2: the estimator's and the back task's
 //! frame), the plant's contact and crash geometry, and the controller's gains. A TOML file
-//! beside the URDF (`exo-run play --robot FILE`, `robot = "FILE"` in a campaign); every key is
+//! beside the URDF (`exo-run play --robot FILE`, `robot = "FILE"` in a campaign), or a `[robot]`
+//! table of the problem, which the artifact then carries ([`RobotDescription::of_artifact`],
+//! used when no file is given); every key is
 //! optional, and what a file leaves out is derived from the model, so that a robot without a
 //! hand-tuned file starts from something sane:
 //!
@@ -88,6 +90,30 @@ impl RobotDescription {
     pub fn load(path: &Path) -> Result<RobotDescription, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
         RobotDescription::parse(&text, &path.display().to_string())
+    }
+
+    /// The description an artifact carries: the `[robot]` table of its embedded problem, if any.
+    pub fn of_artifact(
+        artifact: &exo_model::artifact::Artifact,
+        origin: &str,
+    ) -> Result<Option<RobotDescription>, String> {
+        let table: toml::Table = toml::from_str(&artifact.problem_toml)
+            .map_err(|e| format!("{origin}: embedded problem: {}", e.to_string().trim_end()))?;
+        let Some(robot) = table.get("robot") else { return Ok(None) };
+        let text = toml::to_string(robot).map_err(|e| format!("{origin}: embedded problem: [robot]: {e}"))?;
+        RobotDescription::parse(&text, &format!("{origin} (embedded problem) [robot]")).map(Some)
+    }
+
+    /// `--robot FILE` if given, else the artifact's own (`of_artifact`), else everything derived.
+    pub fn for_play(
+        file: Option<&Path>,
+        artifact: &exo_model::artifact::Artifact,
+        origin: &str,
+    ) -> Result<RobotDescription, String> {
+        match file {
+            Some(p) => RobotDescription::load(p),
+            None => Ok(RobotDescription::of_artifact(artifact, origin)?.unwrap_or_default()),
+        }
     }
 
     /// Parses a robot description; `origin` names it in messages.

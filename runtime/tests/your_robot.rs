@@ -228,3 +228,23 @@ fn a_locked_joint_holds_its_angle_under_any_torque_and_the_walk_goes_on() {
             .contains("locked.toml")
     );
 }
+
+#[test]
+fn an_artifact_carries_its_robot_description_in_its_problem() {
+    let (mut art, _) = minibiped();
+    // The committed problem has no [robot]: derived, unless --robot is given.
+    assert_eq!(RobotDescription::of_artifact(&art, ARTIFACT).unwrap(), None);
+    let file = root().join("problems/minibiped/robot.toml");
+    assert_eq!(RobotDescription::for_play(Some(&file), &art, ARTIFACT).unwrap(), description("minibiped"));
+    let plain = art.problem_toml.clone();
+    art.problem_toml = format!("{plain}\n[robot]\nimu_frame = \"torso_imu\"\n[robot.plant]\ncrash_radius = 0.04\n");
+    let own = RobotDescription::of_artifact(&art, ARTIFACT).unwrap().unwrap();
+    assert_eq!((own.imu_frame.as_deref(), own.plant.crash_radius), (Some("torso_imu"), Some(0.04)));
+    assert_eq!(RobotDescription::for_play(None, &art, ARTIFACT).unwrap().plant.crash_radius, Some(0.04));
+    // A file given on the command line wins over the artifact's own.
+    assert_eq!(RobotDescription::for_play(Some(&file), &art, ARTIFACT).unwrap().plant.crash_radius, Some(0.05));
+    // A bad table is refused naming the artifact, the embedded problem and the key.
+    art.problem_toml = format!("{plain}\n[robot.plant]\nfriction = -1.0\n");
+    let e = RobotDescription::of_artifact(&art, ARTIFACT).unwrap_err();
+    assert!(e.contains(ARTIFACT) && e.contains("[robot]") && e.contains("friction"), "{e}");
+}
