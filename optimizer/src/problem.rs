@@ -441,7 +441,8 @@ impl Problem {
         let specs: Vec<(String, FootSpec)> = spec.feet.iter().map(|(k, f)| (k.clone(), f.clone())).collect();
         let resolved = exo_model::feet::add_frames(&mut model, &specs)
             .map_err(|e| invalid(&format!("feet.{}.{}", e.foot, e.field), e.message))?;
-        for ((name, f), _) in specs.iter().zip(&resolved) {
+        for f in &resolved {
+            let name = &f.name;
             let frame = model.frame_id(&f.frame).expect("resolved by feet::add_frames");
             let mut edge = |kind: &str, x: f64| {
                 let mut at = exo_model::spatial::Transform::identity();

@@ -520,10 +520,15 @@ pub fn fnv64(bytes: &[u8]) -> u64 {
 pub struct Runner<'a> {
     pub campaign: &'a Campaign,
     pub artifact: &'a Artifact,
+    /// The artifact's model, with the frames its problem's feet define.
     pub model: &'a Model,
+    /// The artifact's feet ([`crate::play::feet_of`]), in contact-frame order.
+    pub feet: &'a [crate::plant::FootSpec],
     pub robot: Option<&'a Model>,
     /// The campaign's robot description, else the artifact's, else derived.
     pub robot_description: crate::robot_description::RobotDescription,
+    /// The controller's gains from it.
+    pub controller: crate::passive_controller::PassiveSettings,
     pub origin: &'a str,
 }
 
@@ -554,10 +559,7 @@ impl Runner<'_> {
             perturbations,
             robot: self.robot.cloned(),
             robot_description: self.robot_description.clone(),
-            controller: match self.robot_description.passive_settings(None, &[]) {
-                Ok(c) => c,
-                Err(e) => return RunRow { error: Some(e), ..RunRow::of(run, Outcome::Error) },
-            },
+            controller: self.controller.clone(),
             log: None,
             plots: None,
             progress: None,
@@ -597,9 +599,7 @@ impl Runner<'_> {
             let pb =
                 Playback::new(self.artifact.clone(), self.campaign.duration, self.origin).map_err(|e| e.to_string())?;
             let art = pb.artifact();
-            let mut model = self.model.clone();
-            let feet = crate::play::feet_of(art, self.origin, &mut model).map_err(|e| e.to_string())?;
-            let model = &model;
+            let (model, feet) = (self.model, self.feet);
             let mut tr = TimeRescaling::new(model, &art.contact_frames)?;
             let frames = feet
                 .iter()
@@ -951,12 +951,14 @@ pub fn run_file(
         std::fs::read(&campaign.artifact).map_err(|e| file_error(&campaign.artifact, format!("cannot read: {e}")))?;
     let origin = campaign.artifact.display().to_string();
     let artifact = crate::play::read_artifact(&campaign.artifact, None).map_err(|e| setup(e.to_string()))?;
-    let model = exo_model::parse_urdf(
+    let mut model = exo_model::parse_urdf(
         &artifact.model_urdf,
         &format!("{origin} (embedded model)"),
         exo_model::BaseKind::Floating,
     )
     .map_err(|e| setup(e.to_string()))?;
+    // The frames the problem's feet define, added once for every run.
+    let feet = crate::play::feet_of(&artifact, &origin, &mut model).map_err(|e| setup(e.to_string()))?;
     let robot = match &campaign.robot_model {
         Some(p) => Some(exo_model::load_urdf(p, exo_model::BaseKind::Floating).map_err(|e| file_error(p, e))?),
         None => None,
@@ -982,12 +984,15 @@ pub fn run_file(
             .map_err(setup)?
             .unwrap_or_default(),
     };
+    let controller = robot_description.passive_settings(None, &[]).map_err(setup)?;
     let runner = Runner {
         campaign,
         artifact: &artifact,
         model: &model,
+        feet: &feet,
         robot: robot.as_ref(),
         robot_description,
+        controller,
         origin: &origin,
     };
     let summary = run_campaign(dir, &manifest, &plan.runs, settings, &|r| runner.run(r), progress, stop)?;

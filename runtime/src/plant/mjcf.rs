@@ -59,9 +59,9 @@ impl FootSpec {
     }
     /// The 4 force-sensor frames (front-left, front-right, back-left, back-right).
     pub fn sensor_frame_names(&self) -> [String; 4] {
-        self.sensor_frames.clone().unwrap_or_else(|| {
-            ["front_left", "front_right", "back_left", "back_right"].map(|c| format!("{}_{c}", self.frame))
-        })
+        self.sensor_frames
+            .clone()
+            .unwrap_or_else(|| exo_model::feet::SENSOR_CORNERS.map(|c| format!("{}_{c}", self.frame)))
     }
 }
 
