@@ -20,6 +20,15 @@ fn state(model: &Model) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     (f(1, 0.4), f(2, 1.0), f(3, 2.0))
 }
 
+fn lift(x: &[f64]) -> Vec<num_dual::HyperDual64> {
+    x.iter().map(|&x| num_dual::HyperDual64::from(x)).collect()
+}
+
+/// Coordinate `k` of the stacked `(q, v)`.
+fn slot<'a>(q: &'a mut [num_dual::HyperDual64], v: &'a mut [num_dual::HyperDual64], k: usize) -> &'a mut num_dual::HyperDual64 {
+    if k < q.len() { &mut q[k] } else { &mut v[k - q.len()] }
+}
+
 fn benches(c: &mut Criterion) {
     let model = reference_model();
     let mut data = Data::new(&model);
@@ -60,6 +69,60 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             analytical.compute(&model, &q, &v, &a, &fext);
             black_box(analytical.dtau_dq[(0, 0)])
+        })
+    });
+    // Second derivatives of a sole's placement and velocity (all weights on) and of the CoM, in
+    // closed form, against the hyper-dual passes they replace (one per coupled (q, v) pair).
+    let n2 = 2 * model.nv();
+    let w = FrameWeights {
+        position: spatial::Vec3([0.3, -0.2, 1.0]),
+        rotation: spatial::Mat3([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6], [0.7, 0.8, 0.9]]),
+        linear_velocity: spatial::Vec3([0.5, 0.4, -0.3]),
+        angular_velocity: spatial::Vec3([-0.2, 0.6, 0.1]),
+    };
+    let mut kh = KinematicsHessian::new(&model);
+    let mut h = vec![0.0; n2 * n2];
+    g.bench_function("kinematics_hessian (sole placement and velocity, closed form)", |b| {
+        b.iter(|| {
+            forward_kinematics_velocity(&model, &mut data, &q, &v);
+            h.iter_mut().for_each(|x| *x = 0.0);
+            kh.add_frame(&model, &data, &v, sole, &w, &mut h);
+            black_box(h[n2 + 1])
+        })
+    });
+    g.bench_function("kinematics_hessian (CoM, closed form)", |b| {
+        b.iter(|| {
+            forward_kinematics_velocity(&model, &mut data, &q, &v);
+            h.iter_mut().for_each(|x| *x = 0.0);
+            kh.add_com(&model, &data, &spatial::Vec3([0.0, 0.0, 1.0]), &mut h);
+            black_box(h[n2 + 1])
+        })
+    });
+    let mut hd = Data::<num_dual::HyperDual64>::new(&model);
+    let body = model.frames[sole].parent.unwrap_or(0);
+    let chain: Vec<usize> = model.supports[body].iter().map(|&j| model.joints[j].idx).collect();
+    g.bench_function("kinematics_hessian (sole, hyper-dual pass per chain pair)", |b| {
+        let nv = model.nv();
+        let (mut qh, mut vh) = (lift(&q), lift(&v));
+        b.iter(|| {
+            let mut s = 0.0;
+            for (ai, &i) in chain.iter().enumerate() {
+                for &j in &chain[..=ai] {
+                    for (first, second) in [(i, j), (i, nv + j), (j, nv + i)] {
+                        slot(&mut qh, &mut vh, first).eps1 = 1.0;
+                        slot(&mut qh, &mut vh, second).eps2 = 1.0;
+                        forward_kinematics_velocity(&model, &mut hd, &qh, &vh);
+                        let x = frame_placement(&model, &hd, sole);
+                        let vel = frame_velocity(&model, &hd, sole, ReferenceFrame::LocalWorldAligned);
+                        s += (x.trans.0[2] + x.rot.0[2][0] + vel.lin.0[0] + vel.ang.0[1]).eps1eps2;
+                        for k in [first, second] {
+                            let d = slot(&mut qh, &mut vh, k);
+                            *d = num_dual::HyperDual64::from(d.re);
+                        }
+                    }
+                }
+            }
+            black_box(s)
         })
     });
     g.finish();

@@ -9,6 +9,7 @@
 //! |---|---|---|
 //! | [`kinematics`] | (2.3)–(2.5) | forward kinematics of bodies and frames |
 //! | [`jacobian`] | (2.10) `J_i` | frame Jacobians and drift |
+//! | [`kinematics_hessian`] | (2.5), (2.7) | second derivatives of frame placements, velocities and the CoM, closed form |
 //! | [`com`] | (2.7) `c` | CoM, its velocity and Jacobian |
 //! | [`centroidal`] | (2.7) `L` | momentum about the CoM, energies |
 //! | [`rnea`] | (2.10) | inverse dynamics with external wrenches |
@@ -31,6 +32,7 @@ pub mod feet;
 pub mod forward_dynamics;
 pub mod jacobian;
 pub mod kinematics;
+pub mod kinematics_hessian;
 pub mod model;
 pub mod rnea;
 pub mod rnea_derivatives;
@@ -54,6 +56,7 @@ pub use kinematics::{
     forward_kinematics_velocity, forward_kinematics_velocity_of, frame_classical_acceleration, frame_placement,
     frame_velocity,
 };
+pub use kinematics_hessian::{FrameWeights, KinematicsHessian};
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};
 pub use rnea_derivatives::AnalyticalRneaDerivatives;

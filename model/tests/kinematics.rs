@@ -310,3 +310,83 @@ fn the_symmetry_tolerance_accepts_a_small_asymmetry_and_reports_the_largest() {
         assert!(SymmetryMap::derive_within(&model, "left", "right", bad).is_err());
     }
 }
+
+/// ψ of [`FrameWeights`] at a frame, or `w_c · c`, in any scalar: the
+/// independent side of the closed-form Hessians (hyper-dual numbers through
+/// the ordinary forward kinematics).
+fn psi<S: Scalar>(model: &Model, data: &mut Data<S>, frame: Option<FrameId>, w: &FrameWeights, wc: &Vec3<f64>) -> S {
+    let lift = |v: &Vec3<f64>| Vec3::<S>::lift(v);
+    match frame {
+        Some(f) => {
+            let x = frame_placement(model, data, f);
+            let vel = frame_velocity(model, data, f, ReferenceFrame::LocalWorldAligned);
+            let mut s = lift(&w.position).dot(&x.trans)
+                + lift(&w.linear_velocity).dot(&vel.lin)
+                + lift(&w.angular_velocity).dot(&vel.ang);
+            for r in 0..3 {
+                for c in 0..3 {
+                    s += x.rot.0[r][c] * S::c(w.rotation.0[r][c]);
+                }
+            }
+            s
+        }
+        None => lift(wc).dot(&center_of_mass(model, data)),
+    }
+}
+
+#[test]
+fn closed_form_kinematic_hessians_match_hyper_dual_passes() {
+    let model = biped();
+    let nv = model.nv();
+    let n2 = 2 * nv;
+    let mut rng = Rng::new(31);
+    let mut data = Data::new(&model);
+    let mut hd = Data::<HyperDual64>::new(&model);
+    let mut ws = KinematicsHessian::new(&model);
+    let mut worst = 0.0f64;
+    for _ in 0..3 {
+        let q = random_q(&model, &mut rng);
+        let v = rng.vec(nv, 1.5);
+        let r = |rng: &mut Rng| Vec3(<[f64; 3]>::try_from(rng.vec(3, 1.0)).unwrap());
+        let w = FrameWeights {
+            position: r(&mut rng),
+            rotation: Mat3([r(&mut rng).0, r(&mut rng).0, r(&mut rng).0]),
+            linear_velocity: r(&mut rng),
+            angular_velocity: r(&mut rng),
+        };
+        let wc = r(&mut rng);
+        forward_kinematics_velocity(&model, &mut data, &q, &v);
+        let targets: Vec<Option<FrameId>> = (0..model.frames.len()).map(Some).chain([None]).collect();
+        for &target in &targets {
+            let mut h = vec![0.0; n2 * n2];
+            match target {
+                Some(f) => ws.add_frame(&model, &data, &v, f, &w, &mut h),
+                None => ws.add_com(&model, &data, &wc, &mut h),
+            }
+            for a in 0..n2 {
+                for b in 0..=a {
+                    let mut qh: Vec<HyperDual64> = q.iter().map(|&x| HyperDual64::from(x)).collect();
+                    let mut vh: Vec<HyperDual64> = v.iter().map(|&x| HyperDual64::from(x)).collect();
+                    let mut seed = |k: usize, first: bool| {
+                        let d = if k < nv { &mut qh[k] } else { &mut vh[k - nv] };
+                        if first { d.eps1 = 1.0 } else { d.eps2 = 1.0 }
+                    };
+                    seed(a, true);
+                    seed(b, false);
+                    forward_kinematics_velocity(&model, &mut hd, &qh, &vh);
+                    let exact = psi(&model, &mut hd, target, &w, &wc).eps1eps2;
+                    let scale = 1.0 + exact.abs();
+                    let (e1, e2) = ((h[a * n2 + b] - exact).abs() / scale, (h[b * n2 + a] - exact).abs() / scale);
+                    assert!(
+                        e1 < 1e-10 && e2 < 1e-10,
+                        "{target:?}, entry ({a}, {b}): closed form {} / {}, hyper-dual {exact}",
+                        h[a * n2 + b],
+                        h[b * n2 + a]
+                    );
+                    worst = worst.max(e1).max(e2);
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-10, "worst relative error {worst:e}");
+}

@@ -150,3 +150,15 @@ fn hessian_matches_finite_differences_of_the_jacobian() {
     assert!(worst.error < 1e-4, "worst Hessian entry {worst:?}");
     assert!(nlp.hessian_nnz() > 0);
 }
+
+#[test]
+fn hessian_matches_finite_differences_on_edge_contacts() {
+    // The foot-rolling rows (heel and toe edges, the sole laid flat again,
+    // the landing pitch) go through the closed-form kinematic Hessian too.
+    let pb = footrolling_small();
+    let mut nlp = Transcription::new(&pb);
+    let x = nlp.to_scaled(&perturbed_guess(&nlp));
+    let lambda = random_multipliers(nlp.m(), 654);
+    let worst = exo_opt::ipopt::check_hessian(&mut nlp, &x, 0.7, &lambda, 1e-5).unwrap().unwrap();
+    assert!(worst.error < 1e-4, "worst Hessian entry {worst:?}");
+}

@@ -43,14 +43,17 @@
 
 use num_dual::{Dual64, HyperDual64};
 
+use exo_model::{FrameWeights, KinematicsHessian};
+
 use exo_model::spatial::{Force, Motion, Transform, Vec3};
 use exo_model::{
     AnalyticalRneaDerivatives, Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar,
     forward_kinematics_acceleration, forward_kinematics_acceleration_of, forward_kinematics_velocity,
-    forward_kinematics_velocity_of, frame_classical_acceleration, frame_velocity, rnea,
+    frame_classical_acceleration, frame_velocity, rnea,
 };
 
 use super::KinematicsReady;
+use super::kinematic_rows::{self, KinematicRow};
 
 use super::Transcription;
 use crate::collocation::Layout;
@@ -236,6 +239,11 @@ pub(super) struct HessianWorkspace {
     vd: Vec<Dual64>,
     ad: Vec<Dual64>,
     dyn_second: Vec<f64>,
+    /// The closed-form Hessian of the kinematic rows (points without contact accelerations), dense
+    /// `2nv × 2nv`, its workspace and the rows' weights per frame.
+    kin_hessian: KinematicsHessian,
+    kin_h: Vec<f64>,
+    frame_weights: Vec<(usize, FrameWeights)>,
 }
 
 impl HessianWorkspace {
@@ -265,6 +273,9 @@ impl HessianWorkspace {
             vd: vec![Dual64::from(0.0); nv],
             ad: vec![Dual64::from(0.0); nv],
             dyn_second: vec![0.0; nv * 2 * nv],
+            kin_hessian: KinematicsHessian::new(model),
+            kin_h: vec![0.0; 4 * nv * nv],
+            frame_weights: Vec::with_capacity(4),
         }
     }
 }
@@ -286,6 +297,7 @@ struct Inputs<'a> {
     layout: &'a Layout,
     structure: &'a HessianStructure,
     rows: &'a [PointRows],
+    kinematic: &'a [Vec<KinematicRow>],
     x: &'a [f64],
     sigma: f64,
     lambda: &'a [f64],
@@ -366,15 +378,31 @@ impl Inputs<'_> {
                 *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
             }
         }
-        // The kinematic rows' pairs: forward kinematics once with no seed, then per pair only the
-        // subtrees its seeds move, restored afterwards.
+        // The kinematic rows' (q, v) × q entries. Without contact accelerations, in closed form
+        // ([`exo_model::kinematics_hessian`]) from the rows' weights on each frame's placement and
+        // velocity and on the CoM. With them (a domain's first knot), by hyper-dual passes: forward
+        // kinematics once with no seed, then per pair only the subtrees its seeds move, restored
+        // afterwards.
         let accelerations = Transcription::acceleration_feet(pb, pt).next().is_some();
-        if rows.n_kinematic > 0 {
-            if accelerations {
-                forward_kinematics_acceleration(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a);
-            } else {
-                forward_kinematics_velocity(model, &mut ws.hyper, &ws.q, &ws.v);
+        let kin_rows = &self.kinematic[p];
+        let closed_form = rows.n_kinematic > 0 && !accelerations;
+        if closed_form {
+            let n2 = nq + nv;
+            ws.kin_h.iter_mut().for_each(|h| *h = 0.0);
+            ws.qr.copy_from_slice(&x[iq..iq + nv]);
+            ws.vr.copy_from_slice(&x[iv..iv + nv]);
+            forward_kinematics_velocity(model, &mut ws.real, &ws.qr, &ws.vr);
+            let com = kinematic_rows::weights(kin_rows, lambda_kin, &mut ws.frame_weights);
+            for (frame, w) in &ws.frame_weights {
+                ws.kin_hessian.add_frame(model, &ws.real, &ws.vr, *frame, w, &mut ws.kin_h);
             }
+            if com.0[2] != 0.0 {
+                ws.kin_hessian.add_com(model, &ws.real, &com, &mut ws.kin_h);
+            }
+            debug_assert_eq!(ws.kin_h.len(), n2 * n2);
+            ws.vr.fill(0.0);
+        } else if rows.n_kinematic > 0 {
+            forward_kinematics_acceleration(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a);
             ws.base_li.copy_from_slice(&ws.hyper.li_x_i);
             ws.base_o.copy_from_slice(&ws.hyper.o_x_i);
             ws.base_v.copy_from_slice(&ws.hyper.v);
@@ -398,18 +426,16 @@ impl Inputs<'_> {
             }
             // b < nq here (a ≥ b and the v × v pairs are done).
             let mut phi = ws.dyn_second[b * (nq + nv) + a];
-            if rows.n_kinematic > 0 {
+            if closed_form {
+                phi += ws.kin_h[a * (nq + nv) + b];
+            } else if rows.n_kinematic > 0 {
                 seed(&mut ws.q, &mut ws.v, nq, a, |d| d.eps1 = 1.0);
                 seed(&mut ws.q, &mut ws.v, nq, b, |d| d.eps2 = 1.0);
                 let joints = &s.pair_joints[pair];
-                if accelerations {
-                    forward_kinematics_acceleration_of(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a, joints);
-                } else {
-                    forward_kinematics_velocity_of(model, &mut ws.hyper, &ws.q, &ws.v, joints);
-                }
+                forward_kinematics_acceleration_of(model, &mut ws.hyper, &ws.q, &ws.v, &ws.a, joints);
                 ws.kin.clear();
                 let ready = KinematicsReady::Complete;
-                Transcription::kinematic_rows(pb, l, p, &mut ws.hyper, &ws.q, &ws.v, &ws.a, ready, &mut ws.kin, None);
+                kinematic_rows::evaluate(model, kin_rows, &mut ws.hyper, &ws.q, &ws.v, &ws.a, ready, &mut ws.kin);
                 debug_assert_eq!(ws.kin.len(), rows.n_kinematic);
                 for (r, &lam) in ws.kin.iter().zip(lambda_kin) {
                     phi += lam * r.eps1eps2;
@@ -532,8 +558,16 @@ impl Transcription<'_> {
     /// the order of the structure's pattern.
     pub(super) fn lagrangian_hessian(&mut self, x: &[f64], sigma: f64, lambda: &[f64], vals: &mut [f64]) {
         let structure = self.hessian.as_ref().expect("hessian structure built with the transcription");
-        let inputs =
-            Inputs { problem: self.problem, layout: &self.layout, structure, rows: &self.point_rows, x, sigma, lambda };
+        let inputs = Inputs {
+            problem: self.problem,
+            layout: &self.layout,
+            structure,
+            rows: &self.point_rows,
+            kinematic: &self.kinematic,
+            x,
+            sigma,
+            lambda,
+        };
         let n_points = self.layout.points.len();
         let workers = self.hessian_workspaces.len().clamp(1, n_points.max(1));
         // Contiguous runs of points, one per worker.

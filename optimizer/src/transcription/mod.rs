@@ -21,15 +21,16 @@ use num_dual::Dual64;
 
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
-    AnalyticalRneaDerivatives, Data, ExternalWrench, ReferenceFrame, Scalar, center_of_mass,
-    forward_kinematics_acceleration, forward_kinematics_acceleration_of, forward_kinematics_velocity,
-    forward_kinematics_velocity_of, frame_classical_acceleration, frame_jacobian, frame_placement, frame_velocity,
+    AnalyticalRneaDerivatives, Data, ExternalWrench, ReferenceFrame, forward_kinematics_acceleration,
+    forward_kinematics_acceleration_of, forward_kinematics_velocity, forward_kinematics_velocity_of, frame_jacobian,
     rnea,
 };
 
 mod hessian;
+mod kinematic_rows;
 
 use hessian::{HessianStructure, HessianWorkspace, PointRows};
+use kinematic_rows::KinematicRow;
 
 use crate::collocation::{Layout, defect_rows};
 use crate::ipopt::{EvalResult, NlpProblem, SparsityPattern};
@@ -150,6 +151,8 @@ pub struct Transcription<'p> {
     x_phys: Vec<f64>,
     /// Rows of each point's nonlinear constraints.
     point_rows: Vec<PointRows>,
+    /// Each point's kinematic rows.
+    kinematic: Vec<Vec<KinematicRow>>,
     /// First collocation-defect row.
     defect_row0: usize,
     /// Scratch of the Hessian's duration entries, one per variable.
@@ -198,6 +201,7 @@ impl<'p> Transcription<'p> {
             scale: vec![1.0; layout.n],
             x_phys: vec![0.0; layout.n],
             point_rows: Vec::new(),
+            kinematic: (0..layout.points.len()).map(|p| kinematic_rows::point_rows(problem, &layout, p)).collect(),
             defect_row0: 0,
             duration_scratch: vec![0.0; layout.n],
             hessian: None,
@@ -332,136 +336,6 @@ impl<'p> Transcription<'p> {
         }
     }
 
-    /// Kinematic rows of point `p` (contact pose and velocity, swing
-    /// corners, CoM height, waypoints, and last the contact accelerations),
-    /// generic over the scalar; `out` receives values, `meta` (when given)
-    /// their bounds and families. Only the contact accelerations depend on
-    /// `a` (affinely). With `velocities_ready`, `data` already holds the
-    /// placements and body velocities of (q, v) (left by RNEA), and the
-    /// forward kinematics is not run again unless accelerations are needed.
-    #[allow(clippy::too_many_arguments, clippy::needless_range_loop)] // one row builder, generic over the scalar
-    fn kinematic_rows<S: Scalar>(
-        problem: &Problem,
-        layout: &Layout,
-        p: usize,
-        data: &mut Data<S>,
-        q: &[S],
-        v: &[S],
-        a: &[S],
-        ready: KinematicsReady,
-        out: &mut Vec<S>,
-        mut meta: Option<&mut Vec<(f64, f64, Family)>>,
-    ) {
-        let model = &problem.model;
-        let pt = &layout.points[p];
-        let dom = &problem.domains[pt.domain];
-        let mut push = |x: S, lo: f64, hi: f64, f: Family, out: &mut Vec<S>| {
-            out.push(x);
-            if let Some(m) = meta.as_deref_mut() {
-                m.push((lo, hi, f));
-            }
-        };
-        let accelerations = Self::acceleration_feet(problem, pt).next().is_some();
-        match ready {
-            KinematicsReady::Complete => {}
-            _ if accelerations => forward_kinematics_acceleration(model, data, q, v, a),
-            KinematicsReady::Velocities => {}
-        }
-        let (contact_rows, landing_rows) = Self::kinematic_row_set(problem, pt);
-        // Contact feet on their footprint, flat and at rest, at the mesh
-        // knots. Not at the Hermite–Simpson midpoints: with the pose and the
-        // velocity held at both knots, the q-defect already gives the foot
-        // zero velocity at the midpoint to first order, so midpoint pose or
-        // velocity rows are nearly dependent on the knots' rows (tried: Ipopt
-        // stalls on the degenerate Jacobian). The acceleration rows below
-        // keep the foot still between the knots instead.
-        for (k, &c) in pt.contacts.iter().enumerate().filter(|_| contact_rows && !pt.is_mid) {
-            let foot = &problem.feet[c];
-            let edge = pt.edges[k];
-            let target = foot.edge_target(edge, dom.footprint_x[c]);
-            let (rows, n) = Self::contact_at_rest(model, data, pt.frames[k], edge, target);
-            for (i, &r) in rows[..n].iter().enumerate() {
-                push(r, 0.0, 0.0, if i < n / 2 { Family::ContactPose } else { Family::ContactVelocity }, out);
-            }
-            // On an edge, the rest of the sole stays above the ground: the
-            // toe up on the heel (the sole's x axis rising, R₂₀ ≥ 0), the
-            // heel up on the toe.
-            let rot = frame_placement(model, data, pt.frames[k]).rot;
-            match edge {
-                Edge::Flat => {}
-                Edge::Heel => push(rot.0[2][0], 0.0, INF, Family::ContactPose, out),
-                Edge::Toe => push(rot.0[2][0], -INF, 0.0, Family::ContactPose, out),
-            }
-        }
-        // A foot that came off an edge (or landed on its heel) at the end of
-        // the previous domain and rests flat in this one: the previous
-        // domain's last knot holds its edge still, these two rows lay the
-        // sole flat (no pitch, no pitch rate) at this domain's first knot.
-        for k in 0..pt.contacts.len() {
-            if Self::flattens(problem, pt, k) {
-                let x = frame_placement(model, data, pt.frames[k]);
-                let vel = frame_velocity(model, data, pt.frames[k], ReferenceFrame::LocalWorldAligned);
-                push(x.rot.0[2][0], 0.0, 0.0, Family::ContactPose, out);
-                push(vel.ang.0[1], 0.0, 0.0, Family::ContactVelocity, out);
-            }
-        }
-        if let Some(s) = dom.swing {
-            let foot = &problem.feet[s];
-            let x = frame_placement(model, data, foot.frame);
-            // At lift-off and touch-down the sole lies flat on the ground
-            // (inherited or touch-down rows): corner rows there would be
-            // active and dependent on those equalities.
-            let clearance = problem.spec.bounds.swing_clearance;
-            let corners =
-                if pt.first || pt.last { &[][..] } else { &[(1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0)][..] };
-            for &(sx, sy) in corners {
-                let corner = Vec3([S::c(sx * foot.length / 2.0), S::c(sy * foot.width / 2.0), S::zero()]);
-                push(x.act_point(&corner).0[2], clearance, INF, Family::SwingClearance, out);
-            }
-            if landing_rows {
-                // Touch-down (2.12f): on the footprint, flat and at rest, or
-                // its heel edge at rest with the toe up within the range.
-                let edge = dom.spec.landing;
-                let target = foot.edge_target(edge, dom.footprint_x[1 - s] + dom.spec.step.unwrap_or(0.0));
-                let (rows, n) = Self::contact_at_rest(model, data, foot.edge_frame(edge), edge, target);
-                for &r in &rows[..n] {
-                    push(r, 0.0, 0.0, Family::Waypoint, out);
-                }
-                if let Some([lo, hi]) = dom.spec.landing_pitch {
-                    push(x.rot.0[2][0], lo.sin(), hi.sin(), Family::Waypoint, out);
-                }
-            }
-            if Some(p) == Self::mid_domain_point(layout, pt.domain) {
-                let h = dom.spec.swing_height.unwrap_or(0.0);
-                push(x.trans.0[2] - S::c(h), 0.0, 0.0, Family::Waypoint, out);
-            }
-        }
-        if contact_rows || landing_rows || !pt.first && !pt.last {
-            let c = center_of_mass(model, data);
-            let b = problem.spec.bounds.com_height;
-            push(c.0[2], b[0], b[1], Family::ComHeight, out);
-        }
-        // Contact feet at rest at the acceleration level, `J a + J̇ v = 0`
-        // (the holonomic constraint differentiated twice), once per domain.
-        // With the pose and velocity rows at every knot, the defects leave
-        // the contact feet one free acceleration mode per domain (to first
-        // order): `J a = α` at every knot and `−α/2` at every midpoint. The
-        // foot rests at every knot, yet `v(t)`, the Hermite cubic of (v, a),
-        // moves it by `h·α·s(1−s)(1−2s)` in between (up to 0.1 h α). One row
-        // per domain fixes α; rows at more knots would repeat it (a
-        // degenerate Jacobian, on which Ipopt stalls for hundreds of
-        // iterations).
-        for (frame, mask) in Self::acceleration_feet(problem, pt) {
-            let acc = frame_classical_acceleration(model, data, frame, ReferenceFrame::LocalWorldAligned);
-            let comps = [acc.lin.0[0], acc.lin.0[1], acc.lin.0[2], acc.ang.0[0], acc.ang.0[1], acc.ang.0[2]];
-            for (r, &held) in mask.iter().enumerate() {
-                if held {
-                    push(comps[r], 0.0, 0.0, Family::ContactAcceleration, out);
-                }
-            }
-        }
-    }
-
     /// Whether contact `k` of point `pt` lies flat at the domain's first knot
     /// after resting on an edge (or landing on its heel) at the end of the
     /// previous domain.
@@ -508,39 +382,6 @@ impl<'p> Transcription<'p> {
     /// Number of contact-acceleration rows of `pt`.
     fn acceleration_row_count(problem: &Problem, pt: &crate::collocation::Point) -> usize {
         Self::acceleration_feet(problem, pt).map(|(_, m)| m.iter().filter(|&&h| h).count()).sum()
-    }
-
-    /// The rows of a contact held still on the ground, positions first and
-    /// velocities second (local-world-aligned), in a 12-array with the
-    /// count used:
-    /// - flat (12 rows): the sole origin on `target`, flat (`R₂₀ = R₂₁ = 0`
-    ///   and no yaw, `R₁₀ = 0`), linear and angular velocity zero;
-    /// - on an edge (10 rows): the edge centre on `target`, the edge (the
-    ///   sole's y axis) along the world's y (`R₀₁ = R₂₁ = 0`), the edge
-    ///   centre's velocity and the angular velocity but its pitch rate (about
-    ///   the edge, world y) zero: the foot rolls freely on the edge.
-    fn contact_at_rest<S: Scalar>(
-        model: &exo_model::Model,
-        data: &Data<S>,
-        frame: usize,
-        edge: Edge,
-        target: [f64; 3],
-    ) -> ([S; 12], usize) {
-        let x = frame_placement(model, data, frame);
-        let vel = frame_velocity(model, data, frame, ReferenceFrame::LocalWorldAligned);
-        let rot = &x.rot.0;
-        let p = &x.trans.0;
-        let (l, w) = (&vel.lin.0, &vel.ang.0);
-        let at = [p[0] - S::c(target[0]), p[1] - S::c(target[1]), p[2] - S::c(target[2])];
-        match edge {
-            Edge::Flat => {
-                ([at[0], at[1], at[2], rot[2][0], rot[2][1], rot[1][0], l[0], l[1], l[2], w[0], w[1], w[2]], 12)
-            }
-            Edge::Heel | Edge::Toe => {
-                let z = S::zero();
-                ([at[0], at[1], at[2], rot[0][1], rot[2][1], l[0], l[1], l[2], w[0], w[2], z, z], 10)
-            }
-        }
     }
 
     /// Which kinematic equality rows point `pt` carries, so that no two
@@ -629,27 +470,16 @@ impl<'p> Transcription<'p> {
             // Kinematic rows: values, then derivatives by dual numbers.
             let mut kin = std::mem::take(&mut self.kin);
             kin.clear();
-            let mut meta = Vec::new();
-            Self::kinematic_rows(
-                pb,
-                l,
-                p,
-                &mut self.data,
-                q,
-                v,
-                a,
-                KinematicsReady::Velocities,
-                &mut kin,
-                want_meta.then_some(&mut meta),
-            );
+            // Taken for the point (and put back below), as `self`'s workspaces are borrowed too.
+            let rows = std::mem::take(&mut self.kinematic[p]);
+            kinematic_rows::evaluate(model, &rows, &mut self.data, q, v, a, KinematicsReady::Velocities, &mut kin);
             let k0 = e.row;
             let n_acc = Self::acceleration_row_count(pb, pt);
             if want_meta {
                 self.point_rows.push(PointRows { dynamics: r0, kinematic: k0, n_kinematic: kin.len() });
             }
             for (i, &val) in kin.iter().enumerate() {
-                let (lo, hi, f) = if want_meta { meta[i] } else { (0.0, 0.0, Family::ContactPose) };
-                e.row(val, lo, hi, f);
+                e.row(val, rows[i].lo, rows[i].hi, rows[i].family);
             }
             if jac {
                 // Directions q, v for every row, then a for the contact
@@ -693,7 +523,7 @@ impl<'p> Transcription<'p> {
                     }
                     kin_d.clear();
                     let ready = KinematicsReady::Complete;
-                    Self::kinematic_rows(pb, l, p, &mut self.dual, &qd, &vd, &ad, ready, &mut kin_d, None);
+                    kinematic_rows::evaluate(model, &rows, &mut self.dual, &qd, &vd, &ad, ready, &mut kin_d);
                     for (i, kd) in kin_d.iter().enumerate() {
                         self.kin_jac[i * nd + dir] = kd.eps;
                     }
@@ -721,6 +551,7 @@ impl<'p> Transcription<'p> {
                 self.kin_d = kin_d;
             }
             self.kin = kin;
+            self.kinematic[p] = rows;
             // Wrench inequalities (linear: the sole is held flat, so its
             // axes are the world's).
             for (k, &foot) in pt.contacts.iter().enumerate() {
