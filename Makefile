@@ -35,7 +35,7 @@ build: setup
 	$(CARGO) build --release --workspace --bins
 
 ## demo: build the patient-tailored model and describe it; generate the
-## flat-foot gait from scratch (about 15 s), check it, export and plot it;
+## flat-foot gait from scratch (about 10 s), check it, export and plot it;
 ## walk the committed gait in closed loop on the MuJoCo plant (MCAP log,
 ## plots, an MP4 video and a GIF of the walk); then the Optimal Planning demonstration (thesis Figures 4.2, 4.6).
 demo: build
@@ -53,7 +53,7 @@ demo: build
 	./target/release/exo-run bench op
 
 ## footrolling: the foot-rolling gait (thesis §2.2.3) from scratch (about
-## 30 s), then warm-started from the flat-foot gait; check and plot it
+## 11 s), then warm-started from the flat-foot gait; check and plot it
 ## (thesis Figures 2.6 right and 2.7); walk the committed one in closed loop.
 footrolling: build
 	mkdir -p $(OUT)
@@ -66,16 +66,17 @@ footrolling: build
 	  --plots $(OUT)/play-footrolling-plots
 ## test: formatting, lints, every test of the workspace in release, then
 ## `exo-opt check` on every committed artifact and the smoke campaign's bytes with the shipped
-## exo-run (one process against three merged shards).
+## exo-run (one process against three merged shards). The shipped binaries are built as
+## `make build` builds them; the workspace asks for the features the tests' dependencies turn
+## on (Cargo.toml), so that build reuses the test build's dependencies.
 test: setup
 	$(CARGO) fmt --all --check
 	$(CARGO) clippy --workspace --all-targets --release -- -D warnings
 	$(CARGO) test --workspace --release
-	$(CARGO) build --release -p exo-opt --bin exo-opt
+	$(CARGO) build --release --workspace --bins
 	@for f in generated/*.bin; do \
 	  if [ -e "$$f" ]; then ./target/release/exo-opt check "$$f" || exit 1; fi; \
 	done
-	$(CARGO) build --release -p exo-run --bin exo-run
 	./scripts/check-campaign-bytes.sh
 
 ## fuzz: the seeded mutation fuzzers (the fuzz_* tests; `make test` runs them with

@@ -25,7 +25,11 @@ fn lift(x: &[f64]) -> Vec<num_dual::HyperDual64> {
 }
 
 /// Coordinate `k` of the stacked `(q, v)`.
-fn slot<'a>(q: &'a mut [num_dual::HyperDual64], v: &'a mut [num_dual::HyperDual64], k: usize) -> &'a mut num_dual::HyperDual64 {
+fn slot<'a>(
+    q: &'a mut [num_dual::HyperDual64],
+    v: &'a mut [num_dual::HyperDual64],
+    k: usize,
+) -> &'a mut num_dual::HyperDual64 {
     if k < q.len() { &mut q[k] } else { &mut v[k - q.len()] }
 }
 

@@ -90,6 +90,14 @@ pub fn solve<'p>(
     // and takes fewer inertia corrections (docs/ipopt.md, "The KKT solve"). The problem file's
     // `[ipopt] mumps_pivot_order` wins.
     settings.options.entry("mumps_pivot_order".to_owned()).or_insert(crate::ipopt::OptionValue::Int(6));
+    // No MUMPS scaling of the KKT matrix (neither the column permutation with scaling of its
+    // maximum-weight matching nor the row and column scaling), and no iterative refinement unless
+    // the residual asks for it: the variables and rows are scaled by the transcription already,
+    // and on every committed problem these take Ipopt's time per iteration down by a quarter to a
+    // third with the same iterates' count and optimum (docs/ipopt.md, "The KKT solve").
+    for (option, value) in [("mumps_permuting_scaling", 0), ("mumps_scaling", 0), ("min_refinement_steps", 0)] {
+        settings.options.entry(option.to_owned()).or_insert(crate::ipopt::OptionValue::Int(value));
+    }
     // Start the barrier near convergence and leave the warm start where it is (Ipopt's defaults
     // push it 1 % into the interior and restart μ at 0.1, which undoes most of the warm start):
     // μ₀ = 1e-5 for the same model's gait; for another patient's, retargeted
