@@ -39,6 +39,12 @@ fn benches(c: &mut Criterion) {
     let (q, v, a) = state(&model);
     let tau: Vec<f64> = (0..model.nv()).map(|i| if i < 6 { 0.0 } else { 10.0 }).collect();
     let mut g = c.benchmark_group(format!("{} (nv = {})", model.name, model.nv()));
+    g.bench_function("forward_kinematics", |b| {
+        b.iter(|| {
+            forward_kinematics(&model, &mut data, &q);
+            black_box(data.o_x_i[model.joints.len() - 1].trans.0[0])
+        })
+    });
     g.bench_function("rnea", |b| b.iter(|| black_box(rnea(&model, &mut data, &q, &v, &a, &[])[0])));
     g.bench_function("crba", |b| b.iter(|| black_box(crba(&model, &mut data, &q)[(0, 0)])));
     g.bench_function("forward_dynamics", |b| {
@@ -73,6 +79,33 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             analytical.compute(&model, &q, &v, &a, &fext);
             black_box(analytical.dtau_dq[(0, 0)])
+        })
+    });
+    // Second derivatives of τ along the 15 curving coordinates (all but the base translation): one
+    // Dual64 pass of the analytical derivatives per coordinate, as the optimizer's Hessian does.
+    // (Vector duals, `DualSVec64<8>` over 8 coordinates at a time, measured 1.07 ms against
+    // 0.63 ms for these 15 passes: their derivative parts are optional matrices.)
+    let curving: Vec<usize> = (3..model.nv()).collect();
+    let lift1 = |x: &[f64]| x.iter().map(|&x| num_dual::Dual64::from(x)).collect::<Vec<_>>();
+    let fext1: Vec<ExternalWrench<num_dual::Dual64>> = fext
+        .iter()
+        .map(|e| ExternalWrench {
+            frame: e.frame,
+            wrench: spatial::Force { lin: spatial::Vec3::lift(&e.wrench.lin), ang: spatial::Vec3::lift(&e.wrench.ang) },
+        })
+        .collect();
+    let mut second1 = AnalyticalRneaDerivatives::<num_dual::Dual64>::new(&model);
+    g.bench_function("rnea second derivatives (Dual64 pass per coordinate, 15)", |b| {
+        let (mut qd, vd, ad) = (lift1(&q), lift1(&v), lift1(&a));
+        b.iter(|| {
+            let mut s = 0.0;
+            for &c in &curving {
+                qd[c].eps = 1.0;
+                second1.compute(&model, &qd, &vd, &ad, &fext1);
+                qd[c].eps = 0.0;
+                s += second1.dtau_dq[(7, 8)].eps;
+            }
+            black_box(s)
         })
     });
     // Second derivatives of a sole's placement and velocity (all weights on) and of the CoM, in

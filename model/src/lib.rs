@@ -18,6 +18,7 @@
 //! | [`aba`] | (2.13) | the same by the Articulated-Body Algorithm |
 //! | [`derivatives`] | | exact derivatives of RNEA by dual numbers (the oracle) |
 //! | [`rnea_derivatives`] | (2.10) | analytical derivatives of RNEA, one pass |
+//! | [`rnea_velocity_hessian`] | (2.10) | `∂²(λᵀτ)/∂v²`, the Coriolis curvature, closed form |
 //! | [`symmetry`] | (2.12e) | left/right mirror map |
 //! | [`transmission`] | | actuators' reflected inertia from `<transmission>` |
 
@@ -36,6 +37,7 @@ pub mod kinematics_hessian;
 pub mod model;
 pub mod rnea;
 pub mod rnea_derivatives;
+pub mod rnea_velocity_hessian;
 pub mod scalar;
 pub mod spatial;
 pub mod symmetry;
@@ -60,6 +62,7 @@ pub use kinematics_hessian::{FrameWeights, KinematicsHessian};
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};
 pub use rnea_derivatives::AnalyticalRneaDerivatives;
+pub use rnea_velocity_hessian::RneaVelocityHessian;
 pub use scalar::Scalar;
 pub use symmetry::{DEFAULT_SYMMETRY_TOLERANCE, SymmetryMap};
 pub use urdf::{load_urdf, parse_urdf};

@@ -205,3 +205,58 @@ fn a_dual_pass_gives_second_derivatives_equal_to_hyper_dual_rnea() {
     assert!(largest > 1.0, "second derivatives too small to compare");
     assert!(worst < 1e-10 * largest, "largest difference {worst:e} (largest entry {largest:e})");
 }
+
+/// `∂²(λᵀτ)/∂v²` in closed form against hyper-dual RNEA (gravity, `a` and wrenches included:
+/// they must not change it), entry by entry.
+fn velocity_hessian_against_hyper_dual(model: &Model, seed: u64, frames: &[&str]) -> f64 {
+    use num_dual::HyperDual64;
+    let mut rng = Rng::new(seed);
+    let n = model.nv();
+    let mut data = Data::new(model);
+    let mut hd = Data::<HyperDual64>::new(model);
+    let mut closed = RneaVelocityHessian::new(model);
+    let mut worst: f64 = 0.0;
+    for _ in 0..3 {
+        let c = random_case(model, &mut rng, frames);
+        let lambda = rng.vec(n, 1.0);
+        forward_kinematics(model, &mut data, &c.q);
+        let mut h = vec![0.0; n * n];
+        closed.add(model, &data, &lambda, &mut h, n, 0);
+        let lift = |x: &[f64]| x.iter().map(|&x| HyperDual64::from(x)).collect::<Vec<_>>();
+        let fext: Vec<ExternalWrench<HyperDual64>> = c
+            .fext
+            .iter()
+            .map(|e| ExternalWrench {
+                frame: e.frame,
+                wrench: Force { lin: Vec3::lift(&e.wrench.lin), ang: Vec3::lift(&e.wrench.ang) },
+            })
+            .collect();
+        let (q, a) = (lift(&c.q), lift(&c.a));
+        for i in 0..n {
+            for j in 0..=i {
+                let mut v = lift(&c.v);
+                v[i].eps1 = 1.0;
+                v[j].eps2 = 1.0;
+                let tau = rnea(model, &mut hd, &q, &v, &a, &fext);
+                let exact: f64 = tau.iter().zip(&lambda).map(|(t, l)| t.eps1eps2 * l).sum();
+                let scale = 1.0 + exact.abs();
+                for got in [h[i * n + j], h[j * n + i]] {
+                    assert!(
+                        (got - exact).abs() / scale < 1e-9,
+                        "entry ({i}, {j}): closed form {got}, hyper-dual {exact}"
+                    );
+                    worst = worst.max((got - exact).abs() / scale);
+                }
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn velocity_hessian_equals_hyper_dual_rnea() {
+    let worst = velocity_hessian_against_hyper_dual(&biped(), 41, &["left_sole", "right_sole"]);
+    assert!(worst < 1e-9, "test biped: {worst:e}");
+    let worst = velocity_hessian_against_hyper_dual(&reference_model(), 42, &["left_sole"]);
+    assert!(worst < 1e-9, "reference model: {worst:e}");
+}

@@ -43,7 +43,7 @@
 
 use num_dual::{Dual64, HyperDual64};
 
-use exo_model::{FrameWeights, KinematicsHessian};
+use exo_model::{FrameWeights, KinematicsHessian, RneaVelocityHessian, forward_kinematics};
 
 use exo_model::spatial::{Force, Motion, Transform, Vec3};
 use exo_model::{
@@ -239,10 +239,15 @@ pub(super) struct HessianWorkspace {
     vd: Vec<Dual64>,
     ad: Vec<Dual64>,
     dyn_second: Vec<f64>,
+    /// `λ_dynᵀ ∂M/∂q_b` at `[b nv + j]`, from the same passes.
+    a_second: Vec<f64>,
     /// The closed-form Hessian of the kinematic rows (points without contact accelerations), dense
     /// `2nv × 2nv`, its workspace and the rows' weights per frame.
     kin_hessian: KinematicsHessian,
     kin_h: Vec<f64>,
+    /// The closed-form `∂²(λ_dynᵀ τ)/∂v²` (points without contact accelerations), dense nv × nv.
+    rnea_vv: RneaVelocityHessian,
+    vv: Vec<f64>,
     frame_weights: Vec<(usize, FrameWeights)>,
 }
 
@@ -273,8 +278,11 @@ impl HessianWorkspace {
             vd: vec![Dual64::from(0.0); nv],
             ad: vec![Dual64::from(0.0); nv],
             dyn_second: vec![0.0; nv * 2 * nv],
+            a_second: vec![0.0; nv * nv],
             kin_hessian: KinematicsHessian::new(model),
             kin_h: vec![0.0; 4 * nv * nv],
+            rnea_vv: RneaVelocityHessian::new(model),
+            vv: vec![0.0; nv * nv],
             frame_weights: Vec::with_capacity(4),
         }
     }
@@ -338,19 +346,24 @@ impl Inputs<'_> {
                 (frame, lam)
             })
             .collect();
-        // v × v: φ is quadratic in v with v-independent curvature,
-        // `λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` (gravity, a and the wrenches
-        // off), so its entries come by polarization of that homogeneous
-        // quadratic Q: `H_ii = 2 Q(e_i)`, `H_ij = Q(e_i + e_j) − Q(e_i) − Q(e_j)`,
-        // from real RNEA passes.
-        for i in 0..nv {
-            ws.qr[i] = x[iq + i];
-            ws.vr[i] = 0.0;
-        }
-        for i in 0..nv {
-            ws.vr[i] = 1.0;
-            ws.q_unit[i] = velocity_quadratic(&s.no_gravity, ws, &acc_feet, lambda_dyn);
-            ws.vr[i] = 0.0;
+        // v × v: φ is quadratic in v with v-independent curvature. Without contact accelerations
+        // that is `λ_dynᵀ C(q, v)` alone, in closed form ([`exo_model::RneaVelocityHessian`]).
+        // With them, `λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` (gravity, a and the wrenches off) comes
+        // by polarization of that homogeneous quadratic Q: `H_ii = 2 Q(e_i)`,
+        // `H_ij = Q(e_i + e_j) − Q(e_i) − Q(e_j)`, from real RNEA passes.
+        ws.qr.copy_from_slice(&x[iq..iq + nv]);
+        ws.vr.fill(0.0);
+        let closed_vv = acc_feet.is_empty();
+        if closed_vv {
+            forward_kinematics(model, &mut ws.real, &ws.qr);
+            ws.vv.fill(0.0);
+            ws.rnea_vv.add(model, &ws.real, lambda_dyn, &mut ws.vv, nv, 0);
+        } else {
+            for i in 0..nv {
+                ws.vr[i] = 1.0;
+                ws.q_unit[i] = velocity_quadratic(&s.no_gravity, ws, &acc_feet, lambda_dyn);
+                ws.vr[i] = 0.0;
+            }
         }
         // (q, v) × q of the dynamics: one dual pass of the analytical derivatives per curving q_b.
         for i in 0..nv {
@@ -375,6 +388,12 @@ impl Inputs<'_> {
             let row = &mut ws.dyn_second[b * (nq + nv)..(b + 1) * (nq + nv)];
             for (a, out) in row.iter_mut().enumerate() {
                 let col = if a < nq { ws.analytical.dtau_dq.column(a) } else { ws.analytical.dtau_dv.column(a - nq) };
+                *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
+            }
+            // And `λ_dynᵀ ∂M/∂q_b`, the a × q entries of the dynamics (M = ∂τ/∂a is symmetric).
+            let row = &mut ws.a_second[b * nv..(b + 1) * nv];
+            for (j, out) in row.iter_mut().enumerate() {
+                let col = ws.analytical.dtau_da.column(j);
                 *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
             }
         }
@@ -411,7 +430,9 @@ impl Inputs<'_> {
         for (pair, &(a, b)) in s.qv_pairs.iter().enumerate() {
             if a >= nq && b >= nq {
                 let (i, j) = (a - nq, b - nq);
-                vals[k] = if i == j {
+                vals[k] = if closed_vv {
+                    ws.vv[i * nv + j]
+                } else if i == j {
                     2.0 * ws.q_unit[i]
                 } else {
                     ws.vr[i] = 1.0;
@@ -452,30 +473,39 @@ impl Inputs<'_> {
             vals[k] = phi;
             k += 1;
         }
-        // a × q: ∂(M(q) λ_dyn + Σ J_cᵀ λ_acc,c)/∂q_i, the second term from
-        // the contact-acceleration rows `J_c a + J̇_c v` (the last rows of
-        // the kinematic ones): RNEA with gravity off, v = 0, a = λ_dyn and
-        // the wrenches −λ_acc,c at the contact frames.
+        // a × q: ∂(M(q) λ_dyn + Σ J_cᵀ λ_acc,c)/∂q_i. Without contact accelerations, the first
+        // term alone, from the analytical passes above. With them, the second term comes from the
+        // contact-acceleration rows `J_c a + J̇_c v` (the last rows of the kinematic ones): RNEA
+        // with gravity off, v = 0, a = λ_dyn and the wrenches −λ_acc,c at the contact frames.
         for i in 0..nv {
             ws.qd[i] = Dual64::from(x[iq + i]);
             ws.lambda_d[i] = Dual64::from(lambda_dyn[i]);
         }
-        ws.fext_d.clear();
-        for &(frame, lam) in &acc_feet {
-            let d = |r: usize| Dual64::from(-lam[r]);
-            ws.fext_d.push(ExternalWrench {
-                frame,
-                wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
-            });
-        }
-        for (i, coupled) in &s.curving {
-            ws.qd[*i].eps = 1.0;
-            let m_lambda = rnea(&s.no_gravity, &mut ws.dual, &ws.qd, &ws.zero_d, &ws.lambda_d, &ws.fext_d);
-            for &j in coupled {
-                vals[k] = m_lambda[j].eps;
-                k += 1;
+        if acc_feet.is_empty() {
+            for (i, coupled) in &s.curving {
+                for &j in coupled {
+                    vals[k] = ws.a_second[*i * nv + j];
+                    k += 1;
+                }
             }
-            ws.qd[*i].eps = 0.0;
+        } else {
+            ws.fext_d.clear();
+            for &(frame, lam) in &acc_feet {
+                let d = |r: usize| Dual64::from(-lam[r]);
+                ws.fext_d.push(ExternalWrench {
+                    frame,
+                    wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
+                });
+            }
+            for (i, coupled) in &s.curving {
+                ws.qd[*i].eps = 1.0;
+                let m_lambda = rnea(&s.no_gravity, &mut ws.dual, &ws.qd, &ws.zero_d, &ws.lambda_d, &ws.fext_d);
+                for &j in coupled {
+                    vals[k] = m_lambda[j].eps;
+                    k += 1;
+                }
+                ws.qd[*i].eps = 0.0;
+            }
         }
         // w × q: −∂(J(q) λ_dyn)/∂q_i of each contact frame, from one
         // forward-kinematics pass per coordinate.
