@@ -35,7 +35,7 @@ build: setup
 	$(CARGO) build --release --workspace --bins
 
 ## demo: build the patient-tailored model and describe it; generate the
-## flat-foot gait from scratch (about 10 s), check it, export and plot it;
+## flat-foot gait from scratch (about 8 s), check it, export and plot it;
 ## walk the committed gait in closed loop on the MuJoCo plant (MCAP log,
 ## plots, an MP4 video and a GIF of the walk); then the Optimal Planning demonstration (thesis Figures 4.2, 4.6).
 demo: build
@@ -53,7 +53,7 @@ demo: build
 	./target/release/exo-run bench op
 
 ## footrolling: the foot-rolling gait (thesis §2.2.3) from scratch (about
-## 11 s), then warm-started from the flat-foot gait; check and plot it
+## 9 s), then warm-started from the flat-foot gait; check and plot it
 ## (thesis Figures 2.6 right and 2.7); walk the committed one in closed loop.
 footrolling: build
 	mkdir -p $(OUT)

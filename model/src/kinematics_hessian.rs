@@ -90,8 +90,8 @@ impl KinematicsHessian {
     /// Adds the Hessian of a frame's ψ with respect to `(q, v)` to `h`, a
     /// dense row-major `2nv × 2nv` matrix (`q_k` at `k`, `v_k` at `nv + k`,
     /// `k` the joint's coordinate index), both triangles. `data` holds the
-    /// placements and body velocities of `(q, v)`
-    /// ([`crate::forward_kinematics_velocity`]).
+    /// placements of `q` ([`crate::forward_kinematics`]); the joint velocities
+    /// are `v`.
     #[allow(clippy::needless_range_loop)] // pairs (a, b) of the chain, by position
     pub fn add_frame(
         &mut self,
@@ -163,6 +163,49 @@ impl KinematicsHessian {
         }
     }
 
+    /// Adds the gradient of a frame's ψ with respect to `(q, v)` to `g` (`2nv` entries, `q_k` at
+    /// `k`, `v_k` at `nv + k`), from the same quantities as [`Self::add_frame`]: `∂p/∂q_j = u_j`,
+    /// `∂R/∂q_j = [ω_j]× R`, `∂V/∂q_j = S_j × W_j`, `∂V/∂v_j = S_j`, `ℓ = V_ν + V_ω × p`;
+    /// `data` holds the placements of `q`.
+    pub fn add_frame_gradient(
+        &mut self,
+        model: &Model,
+        data: &Data<f64>,
+        v: &[f64],
+        frame: FrameId,
+        w: &FrameWeights,
+        g: &mut [f64],
+    ) {
+        debug_assert_eq!(g.len(), 2 * self.nv);
+        let Some(body) = model.frames[frame].parent else {
+            return;
+        };
+        let x = frame_placement(model, data, frame);
+        let p = x.trans;
+        let gm = w.rotation.mul_mat(&x.rot.transpose()).0;
+        let g_axial = Vec3([gm[2][1] - gm[1][2], gm[0][2] - gm[2][0], gm[1][0] - gm[0][1]]);
+        let chain = &model.supports[body];
+        let m = chain.len();
+        let mut below = Motion::zeros();
+        // Walk the chain leaves first, so that `below` is W_a when joint a is reached.
+        let mut vel = Motion::zeros();
+        for &j in chain.iter() {
+            vel = vel + world_subspace(&model.joints[j], &data.o_x_i[j]).scale(v[model.joints[j].idx]);
+        }
+        let (wp, wl, ww) = (&w.position, &w.linear_velocity, &w.angular_velocity);
+        for a in (0..m).rev() {
+            let joint = &model.joints[chain[a]];
+            let s = world_subspace(joint, &data.o_x_i[chain[a]]);
+            let u = s.lin + s.ang.cross(&p);
+            let dv = s.cross_motion(&below);
+            let dl = dv.lin + dv.ang.cross(&p) + vel.ang.cross(&u);
+            let i = joint.idx;
+            g[i] += wp.dot(&u) + s.ang.dot(&g_axial) + ww.dot(&dv.ang) + wl.dot(&dl);
+            g[self.nv + i] += ww.dot(&s.ang) + wl.dot(&u);
+            below = below + s.scale(v[i]);
+        }
+    }
+
     /// Adds the Hessian of `w·c` (the CoM, thesis (2.7)) with respect to `q`
     /// to `h` (as [`Self::add_frame`]); `data` holds the placements of `q`.
     pub fn add_com(&mut self, model: &Model, data: &Data<f64>, w: &Vec3<f64>, h: &mut [f64]) {
@@ -182,11 +225,14 @@ impl KinematicsHessian {
         }
         let w = w.scale(1.0 / model.mass);
         for (j, joint) in model.joints.iter().enumerate() {
-            let sj = world_subspace(joint, &data.o_x_i[j]);
+            self.s[j] = world_subspace(joint, &data.o_x_i[j]);
+        }
+        for (j, joint) in model.joints.iter().enumerate() {
+            let sj = self.s[j];
             let uj = sj.lin.scale(self.subtree_mass[j]) + sj.ang.cross(&self.subtree_h[j]);
             let ij = joint.idx;
             for &i in &model.supports[j] {
-                let si = world_subspace(&model.joints[i], &data.o_x_i[i]);
+                let si = self.s[i];
                 let val = w.dot(&si.ang.cross(&uj));
                 let ii = model.joints[i].idx;
                 h[ii * n2 + ij] += val;

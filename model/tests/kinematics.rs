@@ -334,12 +334,23 @@ fn psi<S: Scalar>(model: &Model, data: &mut Data<S>, frame: Option<FrameId>, w: 
     }
 }
 
+/// The reference patient + exoskeleton model: general joint axes (the Henke ankle), 18 DoF.
+fn reference_model() -> Model {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../problems/atalante/atalante_patient.urdf");
+    load_urdf(std::path::Path::new(path), BaseKind::Floating).expect("reference model loads")
+}
+
 #[test]
 fn closed_form_kinematic_hessians_match_hyper_dual_passes() {
-    let model = biped();
+    closed_form_kinematic_hessians(&biped(), 31);
+    closed_form_kinematic_hessians(&reference_model(), 32);
+}
+
+fn closed_form_kinematic_hessians(model: &Model, seed: u64) {
+    let model = model.clone();
     let nv = model.nv();
     let n2 = 2 * nv;
-    let mut rng = Rng::new(31);
+    let mut rng = Rng::new(seed);
     let mut data = Data::new(&model);
     let mut hd = Data::<HyperDual64>::new(&model);
     let mut ws = KinematicsHessian::new(&model);
@@ -389,4 +400,52 @@ fn closed_form_kinematic_hessians_match_hyper_dual_passes() {
         }
     }
     assert!(worst < 1e-10, "worst relative error {worst:e}");
+}
+
+#[test]
+fn closed_form_frame_gradients_match_dual_passes() {
+    closed_form_frame_gradients(&biped(), 37);
+    closed_form_frame_gradients(&reference_model(), 38);
+}
+
+fn closed_form_frame_gradients(model: &Model, seed: u64) {
+    let model = model.clone();
+    let nv = model.nv();
+    let mut rng = Rng::new(seed);
+    let mut data = Data::new(&model);
+    let mut dd = Data::<Dual64>::new(&model);
+    let mut ws = KinematicsHessian::new(&model);
+    let zero = Vec3::zeros();
+    for _ in 0..3 {
+        let q = random_q(&model, &mut rng);
+        let v = rng.vec(nv, 1.5);
+        let r = |rng: &mut Rng| Vec3(<[f64; 3]>::try_from(rng.vec(3, 1.0)).unwrap());
+        let w = FrameWeights {
+            position: r(&mut rng),
+            rotation: Mat3([r(&mut rng).0, r(&mut rng).0, r(&mut rng).0]),
+            linear_velocity: r(&mut rng),
+            angular_velocity: r(&mut rng),
+        };
+        forward_kinematics_velocity(&model, &mut data, &q, &v);
+        for frame in 0..model.frames.len() {
+            let mut g = vec![0.0; 2 * nv];
+            ws.add_frame_gradient(&model, &data, &v, frame, &w, &mut g);
+            for k in 0..2 * nv {
+                let mut qd: Vec<Dual64> = q.iter().map(|&x| Dual64::from(x)).collect();
+                let mut vd: Vec<Dual64> = v.iter().map(|&x| Dual64::from(x)).collect();
+                if k < nv {
+                    qd[k].eps = 1.0
+                } else {
+                    vd[k - nv].eps = 1.0
+                }
+                forward_kinematics_velocity(&model, &mut dd, &qd, &vd);
+                let exact = psi(&model, &mut dd, Some(frame), &w, &zero).eps;
+                assert!(
+                    (g[k] - exact).abs() < 1e-10 * (1.0 + exact.abs()),
+                    "frame {frame}, coordinate {k}: closed form {}, dual {exact}",
+                    g[k]
+                );
+            }
+        }
+    }
 }

@@ -33,6 +33,11 @@ fn algorithms_allocate_nothing_after_setup() {
     let mut derivatives = RneaDerivatives::new(&model, 2);
     let mut analytical = AnalyticalRneaDerivatives::new(&model);
     let mut aba = Aba::new(&model);
+    let mut kinematics_hessian = KinematicsHessian::new(&model);
+    let mut velocity_hessian = RneaVelocityHessian::new(&model);
+    let mut h = vec![0.0; 4 * n * n];
+    let mut g = vec![0.0; 2 * n];
+    let weights = FrameWeights { position: Vec3([1.0, 0.5, 0.2]), ..FrameWeights::zeros() };
     let q = vec![0.1; n];
     let v = vec![0.2; n];
     let a = vec![0.3; n];
@@ -54,6 +59,11 @@ fn algorithms_allocate_nothing_after_setup() {
         derivatives.compute(&model, &q, &v, &a, &fext);
         analytical.compute(&model, &q, &v, &a, &fext);
         aba.compute(&model, &q, &v, &a, &fext).unwrap();
+        forward_kinematics(&model, &mut data, &q);
+        kinematics_hessian.add_frame(&model, &data, &v, sole, &weights, &mut h);
+        kinematics_hessian.add_frame_gradient(&model, &data, &v, sole, &weights, &mut g);
+        kinematics_hessian.add_com(&model, &data, &Vec3([0.0, 0.0, 1.0]), &mut h);
+        velocity_hessian.add(&model, &data, &v, &mut h, 2 * n, 0);
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert_eq!(after - before, 0, "{} allocations in the loop", after - before);

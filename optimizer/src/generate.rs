@@ -92,9 +92,10 @@ pub fn solve<'p>(
     settings.options.entry("mumps_pivot_order".to_owned()).or_insert(crate::ipopt::OptionValue::Int(6));
     // No MUMPS scaling of the KKT matrix (neither the column permutation with scaling of its
     // maximum-weight matching nor the row and column scaling), and no iterative refinement unless
-    // the residual asks for it: the variables and rows are scaled by the transcription already,
-    // and on every committed problem these take Ipopt's time per iteration down by a quarter to a
-    // third with the same iterates' count and optimum (docs/ipopt.md, "The KKT solve").
+    // the residual asks for it: the variables and rows are scaled by the transcription already.
+    // Measured on the flat-foot, foot-rolling and minihumanoid problems: Ipopt's time per
+    // iteration 9 to 29 % lower, the same optima, the iteration counts within two
+    // (docs/ipopt.md, "Scaling and refinement").
     for (option, value) in [("mumps_permuting_scaling", 0), ("mumps_scaling", 0), ("min_refinement_steps", 0)] {
         settings.options.entry(option.to_owned()).or_insert(crate::ipopt::OptionValue::Int(value));
     }

@@ -28,16 +28,22 @@
 //! - `(q, v) × q` of the dynamics, `λ_dynᵀ ∂²τ/∂x ∂q_i`: one pass of the
 //!   analytical RNEA derivatives ([`exo_model::AnalyticalRneaDerivatives`])
 //!   in `Dual64` per curving `q_i`, whose dual parts are `∂/∂q_i` of
-//!   `∂τ/∂q` and `∂τ/∂v`: every entry of that column at once;
-//! - `(q, v) × q` of the kinematic rows: one hyper-dual pass of the rows
-//!   per pair of coupled coordinates;
-//! - `v × v`: polarization of the part of φ quadratic in v, by real passes;
-//! - `a × q`: `∂(M(q) λ_dyn + Σ_c J_c(q)ᵀ λ_acc,c)/∂q_i` (dynamics and
-//!   contact accelerations), one `Dual64` RNEA pass per `q_i` with gravity
-//!   off, `v = 0`, `a = λ_dyn` and the wrenches `−λ_acc,c`;
+//!   `∂τ/∂q`, `∂τ/∂v` and `M`: every entry of that column at once;
+//! - `(q, v) × q` of the kinematic rows: in closed form
+//!   ([`exo_model::KinematicsHessian`]) from the rows' weights on each frame's
+//!   placement and velocity and on the CoM ([`super::kinematic_rows::weights`]);
+//! - `v × v`: in closed form ([`exo_model::RneaVelocityHessian`]);
+//! - `a × q`: `λ_dynᵀ ∂M/∂q_i`, from the analytical passes above;
 //! - `w × q`: `−∂(J(q) λ_dyn)/∂q_i` of each contact frame, one `Dual64`
 //!   forward-kinematics pass per `q_i` with `v = λ_dyn`;
 //! - the cost's diagonal.
+//!
+//! A point that carries contact-acceleration rows (a domain's first knot) is
+//! done by dual numbers instead: the kinematic rows by one hyper-dual pass per
+//! pair of coupled coordinates, `v × v` by polarization of
+//! `λ_dynᵀ C(q, v) + λ_accᵀ J̇(q, v) v` (real RNEA passes), and `a × q` as
+//! `∂(M(q) λ_dyn + Σ_c J_c(q)ᵀ λ_acc,c)/∂q_i`, one `Dual64` RNEA pass per `q_i`
+//! with gravity off, `v = 0`, `a = λ_dyn` and the wrenches `−λ_acc,c`.
 //!
 //! Points are independent: they are shared among the machine's cores.
 
@@ -404,13 +410,14 @@ impl Inputs<'_> {
         // afterwards.
         let accelerations = Transcription::acceleration_feet(pb, pt).next().is_some();
         let kin_rows = &self.kinematic[p];
+        debug_assert_eq!(accelerations, kinematic_rows::needs_accelerations(kin_rows));
         let closed_form = rows.n_kinematic > 0 && !accelerations;
         if closed_form {
             let n2 = nq + nv;
             ws.kin_h.iter_mut().for_each(|h| *h = 0.0);
-            ws.qr.copy_from_slice(&x[iq..iq + nv]);
+            // `ws.real` holds the placements of q (the v × v block above; closed form there too).
+            debug_assert!(closed_vv);
             ws.vr.copy_from_slice(&x[iv..iv + nv]);
-            forward_kinematics_velocity(model, &mut ws.real, &ws.qr, &ws.vr);
             let com = kinematic_rows::weights(kin_rows, lambda_kin, &mut ws.frame_weights);
             for (frame, w) in &ws.frame_weights {
                 ws.kin_hessian.add_frame(model, &ws.real, &ws.vr, *frame, w, &mut ws.kin_h);

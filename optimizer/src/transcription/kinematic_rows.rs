@@ -228,36 +228,35 @@ pub(crate) fn evaluate<S: Scalar>(
     if ready == KinematicsReady::Velocities && needs_accelerations(rows) {
         forward_kinematics_acceleration(model, data, q, v, a);
     }
-    // Rows come grouped by frame: its placement is computed once per group.
-    let mut placed: Option<(FrameId, exo_model::spatial::Transform<S>)> = None;
+    // Consecutive rows of one frame (the contact and touch-down groups) share its placement,
+    // velocity and acceleration, each computed on first use.
+    let mut frame = usize::MAX;
+    let mut placed: Option<exo_model::spatial::Transform<S>> = None;
+    let mut moving: Option<exo_model::spatial::Motion<S>> = None;
+    let mut accelerating: Option<exo_model::spatial::Motion<S>> = None;
     for row in rows {
-        let x = match row.quantity {
-            Quantity::ComHeight => None,
-            _ => match placed {
-                Some((f, x)) if f == row.frame => Some(x),
-                _ => {
-                    let x = frame_placement(model, data, row.frame);
-                    placed = Some((row.frame, x));
-                    Some(x)
-                }
-            },
-        };
-        let value = match (row.quantity, x) {
-            (Quantity::Position(i), Some(x)) => x.trans.0[i],
-            (Quantity::Rotation(i, j), Some(x)) => x.rot.0[i][j],
-            (Quantity::Height { x: cx, y: cy }, Some(x)) => x.act_point(&Vec3([S::c(cx), S::c(cy), S::zero()])).0[2],
-            (Quantity::LinearVelocity(i), _) => {
-                frame_velocity(model, data, row.frame, ReferenceFrame::LocalWorldAligned).lin.0[i]
+        if row.quantity != Quantity::ComHeight && row.frame != frame {
+            (frame, placed, moving, accelerating) = (row.frame, None, None, None);
+        }
+        let f = row.frame;
+        let mut x = || *placed.get_or_insert_with(|| frame_placement(model, data, f));
+        let value = match row.quantity {
+            Quantity::Position(i) => x().trans.0[i],
+            Quantity::Rotation(i, j) => x().rot.0[i][j],
+            Quantity::Height { x: cx, y: cy } => x().act_point(&Vec3([S::c(cx), S::c(cy), S::zero()])).0[2],
+            Quantity::LinearVelocity(i) => {
+                moving.get_or_insert_with(|| frame_velocity(model, data, f, ReferenceFrame::LocalWorldAligned)).lin.0[i]
             }
-            (Quantity::AngularVelocity(i), _) => {
-                frame_velocity(model, data, row.frame, ReferenceFrame::LocalWorldAligned).ang.0[i]
+            Quantity::AngularVelocity(i) => {
+                moving.get_or_insert_with(|| frame_velocity(model, data, f, ReferenceFrame::LocalWorldAligned)).ang.0[i]
             }
-            (Quantity::Acceleration(i), _) => {
-                let acc = frame_classical_acceleration(model, data, row.frame, ReferenceFrame::LocalWorldAligned);
+            Quantity::Acceleration(i) => {
+                let acc = accelerating.get_or_insert_with(|| {
+                    frame_classical_acceleration(model, data, f, ReferenceFrame::LocalWorldAligned)
+                });
                 if i < 3 { acc.lin.0[i] } else { acc.ang.0[i - 3] }
             }
-            (Quantity::ComHeight, _) => center_of_mass(model, data).0[2],
-            _ => unreachable!("every frame quantity has its placement"),
+            Quantity::ComHeight => center_of_mass(model, data).0[2],
         };
         out.push(value - S::c(row.offset));
     }
@@ -268,6 +267,7 @@ pub(crate) fn evaluate<S: Scalar>(
 /// CoM's in the return value. The contact accelerations are not covered
 /// (their points take the hyper-dual path).
 pub(crate) fn weights(rows: &[KinematicRow], lambda: &[f64], frames: &mut Vec<(FrameId, FrameWeights)>) -> Vec3<f64> {
+    debug_assert_eq!(rows.len(), lambda.len(), "one multiplier per row");
     frames.clear();
     let mut com = Vec3::zeros();
     for (row, &lam) in rows.iter().zip(lambda) {

@@ -153,6 +153,9 @@ pub struct Transcription<'p> {
     point_rows: Vec<PointRows>,
     /// Each point's kinematic rows.
     kinematic: Vec<Vec<KinematicRow>>,
+    /// The closed-form derivatives of the kinematic rows, and a row's weights per frame.
+    kin_hessian: exo_model::KinematicsHessian,
+    frame_weights: Vec<(usize, exo_model::FrameWeights)>,
     /// First collocation-defect row.
     defect_row0: usize,
     /// Scratch of the Hessian's duration entries, one per variable.
@@ -202,6 +205,8 @@ impl<'p> Transcription<'p> {
             x_phys: vec![0.0; layout.n],
             point_rows: Vec::new(),
             kinematic: (0..layout.points.len()).map(|p| kinematic_rows::point_rows(problem, &layout, p)).collect(),
+            kin_hessian: exo_model::KinematicsHessian::new(model),
+            frame_weights: Vec::with_capacity(4),
             defect_row0: 0,
             duration_scratch: vec![0.0; layout.n],
             hessian: None,
@@ -493,46 +498,68 @@ impl<'p> Transcription<'p> {
                 let mut qd: Vec<Dual64> = q.iter().map(|&x| Dual64::from(x)).collect();
                 let mut vd: Vec<Dual64> = v.iter().map(|&x| Dual64::from(x)).collect();
                 let mut ad: Vec<Dual64> = a.iter().map(|&x| Dual64::from(x)).collect();
-                let dirs = if n_acc > 0 { nd } else { nq + nv };
-                // Forward kinematics once with no seed; per direction only the subtree it moves.
-                if n_acc > 0 {
-                    forward_kinematics_acceleration(model, &mut self.dual, &qd, &vd, &ad);
-                } else {
-                    forward_kinematics_velocity(model, &mut self.dual, &qd, &vd);
-                }
-                self.base_li.copy_from_slice(&self.dual.li_x_i);
-                self.base_o.copy_from_slice(&self.dual.o_x_i);
-                self.base_v.copy_from_slice(&self.dual.v);
-                self.base_a.copy_from_slice(&self.dual.a);
-                for dir in 0..dirs {
-                    let slot = |qd: &mut Vec<Dual64>, vd: &mut Vec<Dual64>, ad: &mut Vec<Dual64>, eps: f64| {
-                        if dir < nq {
-                            qd[dir].eps = eps;
-                        } else if dir < nq + nv {
-                            vd[dir - nq].eps = eps;
-                        } else {
-                            ad[dir - nq - nv].eps = eps;
+                debug_assert_eq!(n_acc > 0, kinematic_rows::needs_accelerations(&rows));
+                if n_acc == 0 {
+                    // In closed form: every row is a component of a frame's placement or velocity
+                    // or the CoM height (`exo_model::KinematicsHessian::add_frame_gradient`, the
+                    // CoM Jacobian); `self.data` holds the placements of q (RNEA).
+                    let nv2 = nq + nv;
+                    for (i, row) in rows.iter().enumerate() {
+                        let g = &mut self.kin_jac[i * nd..i * nd + nv2];
+                        if row.quantity == kinematic_rows::Quantity::ComHeight {
+                            let jc = exo_model::com_jacobian(model, &mut self.data);
+                            for (c, out) in g[..nq].iter_mut().enumerate() {
+                                *out = jc[(2, c)];
+                            }
+                            continue;
                         }
-                    };
-                    slot(&mut qd, &mut vd, &mut ad, 1.0);
-                    let joints = &self.subtrees[dir % nv];
+                        kinematic_rows::weights(&rows[i..=i], &[1.0], &mut self.frame_weights);
+                        for (frame, w) in &self.frame_weights {
+                            self.kin_hessian.add_frame_gradient(model, &self.data, v, *frame, w, g);
+                        }
+                    }
+                } else {
+                    let dirs = if n_acc > 0 { nd } else { nq + nv };
+                    // Forward kinematics once with no seed; per direction only the subtree it moves.
                     if n_acc > 0 {
-                        forward_kinematics_acceleration_of(model, &mut self.dual, &qd, &vd, &ad, joints);
+                        forward_kinematics_acceleration(model, &mut self.dual, &qd, &vd, &ad);
                     } else {
-                        forward_kinematics_velocity_of(model, &mut self.dual, &qd, &vd, joints);
+                        forward_kinematics_velocity(model, &mut self.dual, &qd, &vd);
                     }
-                    kin_d.clear();
-                    let ready = KinematicsReady::Complete;
-                    kinematic_rows::evaluate(model, &rows, &mut self.dual, &qd, &vd, &ad, ready, &mut kin_d);
-                    for (i, kd) in kin_d.iter().enumerate() {
-                        self.kin_jac[i * nd + dir] = kd.eps;
-                    }
-                    slot(&mut qd, &mut vd, &mut ad, 0.0);
-                    for &j in joints {
-                        self.dual.li_x_i[j] = self.base_li[j];
-                        self.dual.o_x_i[j] = self.base_o[j];
-                        self.dual.v[j] = self.base_v[j];
-                        self.dual.a[j] = self.base_a[j];
+                    self.base_li.copy_from_slice(&self.dual.li_x_i);
+                    self.base_o.copy_from_slice(&self.dual.o_x_i);
+                    self.base_v.copy_from_slice(&self.dual.v);
+                    self.base_a.copy_from_slice(&self.dual.a);
+                    for dir in 0..dirs {
+                        let slot = |qd: &mut Vec<Dual64>, vd: &mut Vec<Dual64>, ad: &mut Vec<Dual64>, eps: f64| {
+                            if dir < nq {
+                                qd[dir].eps = eps;
+                            } else if dir < nq + nv {
+                                vd[dir - nq].eps = eps;
+                            } else {
+                                ad[dir - nq - nv].eps = eps;
+                            }
+                        };
+                        slot(&mut qd, &mut vd, &mut ad, 1.0);
+                        let joints = &self.subtrees[dir % nv];
+                        if n_acc > 0 {
+                            forward_kinematics_acceleration_of(model, &mut self.dual, &qd, &vd, &ad, joints);
+                        } else {
+                            forward_kinematics_velocity_of(model, &mut self.dual, &qd, &vd, joints);
+                        }
+                        kin_d.clear();
+                        let ready = KinematicsReady::Complete;
+                        kinematic_rows::evaluate(model, &rows, &mut self.dual, &qd, &vd, &ad, ready, &mut kin_d);
+                        for (i, kd) in kin_d.iter().enumerate() {
+                            self.kin_jac[i * nd + dir] = kd.eps;
+                        }
+                        slot(&mut qd, &mut vd, &mut ad, 0.0);
+                        for &j in joints {
+                            self.dual.li_x_i[j] = self.base_li[j];
+                            self.dual.o_x_i[j] = self.base_o[j];
+                            self.dual.v[j] = self.base_v[j];
+                            self.dual.a[j] = self.base_a[j];
+                        }
                     }
                 }
                 for i in 0..nk {
