@@ -109,9 +109,7 @@ impl KinematicsHessian {
         };
         let x = frame_placement(model, data, frame);
         let p = x.trans;
-        // ⟨W_R, X R⟩ = ⟨X, G⟩ with G = W_R Rᵀ; ⟨[c]×, G⟩ = c · axial(G).
-        let g = w.rotation.mul_mat(&x.rot.transpose()).0;
-        let g_axial = Vec3([g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]]);
+        let (g, g_axial) = rotation_weights(w, &x.rot);
         let g_trace = g[0][0] + g[1][1] + g[2][2];
         let chain = &model.supports[body];
         let m = chain.len();
@@ -182,8 +180,7 @@ impl KinematicsHessian {
         };
         let x = frame_placement(model, data, frame);
         let p = x.trans;
-        let gm = w.rotation.mul_mat(&x.rot.transpose()).0;
-        let g_axial = Vec3([gm[2][1] - gm[1][2], gm[0][2] - gm[2][0], gm[1][0] - gm[0][1]]);
+        let (_, g_axial) = rotation_weights(w, &x.rot);
         let chain = &model.supports[body];
         let m = chain.len();
         let mut below = Motion::zeros();
@@ -242,6 +239,13 @@ impl KinematicsHessian {
             }
         }
     }
+}
+
+/// `G = W_R Rᵀ` and its axial vector: `⟨W_R, X R⟩ = ⟨X, G⟩`, and `⟨[c]×, G⟩ = c · axial(G)`.
+#[inline(always)]
+fn rotation_weights(w: &FrameWeights, rot: &Mat3<f64>) -> ([[f64; 3]; 3], Vec3<f64>) {
+    let g = w.rotation.mul_mat(&rot.transpose()).0;
+    (g, Vec3([g[2][1] - g[1][2], g[0][2] - g[2][0], g[1][0] - g[0][1]]))
 }
 
 /// `aᵀ G b`.

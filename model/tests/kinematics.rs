@@ -340,6 +340,11 @@ fn reference_model() -> Model {
     load_urdf(std::path::Path::new(path), BaseKind::Floating).expect("reference model loads")
 }
 
+fn random_weights(rng: &mut Rng) -> FrameWeights {
+    let mut r = || Vec3(<[f64; 3]>::try_from(rng.vec(3, 1.0)).unwrap());
+    FrameWeights { position: r(), rotation: Mat3([r().0, r().0, r().0]), linear_velocity: r(), angular_velocity: r() }
+}
+
 #[test]
 fn closed_form_kinematic_hessians_match_hyper_dual_passes() {
     closed_form_kinematic_hessians(&biped(), 31);
@@ -358,14 +363,8 @@ fn closed_form_kinematic_hessians(model: &Model, seed: u64) {
     for _ in 0..3 {
         let q = random_q(&model, &mut rng);
         let v = rng.vec(nv, 1.5);
-        let r = |rng: &mut Rng| Vec3(<[f64; 3]>::try_from(rng.vec(3, 1.0)).unwrap());
-        let w = FrameWeights {
-            position: r(&mut rng),
-            rotation: Mat3([r(&mut rng).0, r(&mut rng).0, r(&mut rng).0]),
-            linear_velocity: r(&mut rng),
-            angular_velocity: r(&mut rng),
-        };
-        let wc = r(&mut rng);
+        let w = random_weights(&mut rng);
+        let wc = random_weights(&mut rng).position;
         forward_kinematics_velocity(&model, &mut data, &q, &v);
         let targets: Vec<Option<FrameId>> = (0..model.frames.len()).map(Some).chain([None]).collect();
         for &target in &targets {
@@ -419,13 +418,7 @@ fn closed_form_frame_gradients(model: &Model, seed: u64) {
     for _ in 0..3 {
         let q = random_q(&model, &mut rng);
         let v = rng.vec(nv, 1.5);
-        let r = |rng: &mut Rng| Vec3(<[f64; 3]>::try_from(rng.vec(3, 1.0)).unwrap());
-        let w = FrameWeights {
-            position: r(&mut rng),
-            rotation: Mat3([r(&mut rng).0, r(&mut rng).0, r(&mut rng).0]),
-            linear_velocity: r(&mut rng),
-            angular_velocity: r(&mut rng),
-        };
+        let w = random_weights(&mut rng);
         forward_kinematics_velocity(&model, &mut data, &q, &v);
         for frame in 0..model.frames.len() {
             let mut g = vec![0.0; 2 * nv];
