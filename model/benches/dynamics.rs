@@ -82,7 +82,8 @@ fn benches(c: &mut Criterion) {
         })
     });
     // Second derivatives of τ along the 15 curving coordinates (all but the base translation): one
-    // Dual64 pass of the analytical derivatives per coordinate, as the optimizer's Hessian does.
+    // Dual64 pass of the analytical derivatives per coordinate, or of the λ-projected ones (what
+    // the optimizer's Hessian does).
     // (Vector duals, `DualSVec64<8>` over 8 coordinates at a time, measured 1.07 ms against
     // 0.63 ms for these 15 passes: their derivative parts are optional matrices.)
     let curving: Vec<usize> = (3..model.nv()).collect();
@@ -104,6 +105,21 @@ fn benches(c: &mut Criterion) {
                 second1.compute(&model, &qd, &vd, &ad, &fext1);
                 qd[c].eps = 0.0;
                 s += second1.dtau_dq[(7, 8)].eps;
+            }
+            black_box(s)
+        })
+    });
+    let mut projected1 = ProjectedRneaDerivatives::<num_dual::Dual64>::new(&model);
+    g.bench_function("rnea second derivatives (projected Dual64 pass per coordinate, 15)", |b| {
+        let (mut qd, vd, ad) = (lift1(&q), lift1(&v), lift1(&a));
+        let lambda = lift1(&tau);
+        b.iter(|| {
+            let mut s = 0.0;
+            for &c in &curving {
+                qd[c].eps = 1.0;
+                projected1.compute(&model, &qd, &vd, &ad, &fext1, &lambda);
+                qd[c].eps = 0.0;
+                s += projected1.dq[8].eps;
             }
             black_box(s)
         })

@@ -18,6 +18,7 @@
 //! | [`aba`] | (2.13) | the same by the Articulated-Body Algorithm |
 //! | [`derivatives`] | | exact derivatives of RNEA by dual numbers (the oracle) |
 //! | [`rnea_derivatives`] | (2.10) | analytical derivatives of RNEA, one pass |
+//! | [`projected_rnea_derivatives`] | (2.10) | `λᵀ ∂τ/∂(q, v, a)` in one pass, no matrices |
 //! | [`rnea_velocity_hessian`] | (2.10) | `∂²(λᵀτ)/∂v²`, the Coriolis curvature, closed form |
 //! | [`symmetry`] | (2.12e) | left/right mirror map |
 //! | [`transmission`] | | actuators' reflected inertia from `<transmission>` |
@@ -35,6 +36,7 @@ pub mod jacobian;
 pub mod kinematics;
 pub mod kinematics_hessian;
 pub mod model;
+pub mod projected_rnea_derivatives;
 pub mod rnea;
 pub mod rnea_derivatives;
 pub mod rnea_velocity_hessian;
@@ -60,6 +62,7 @@ pub use kinematics::{
 };
 pub use kinematics_hessian::{FrameWeights, KinematicsHessian};
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};
+pub use projected_rnea_derivatives::ProjectedRneaDerivatives;
 pub use rnea::{ExternalWrench, gravity, nonlinear_effects, rnea};
 pub use rnea_derivatives::AnalyticalRneaDerivatives;
 pub use rnea_velocity_hessian::RneaVelocityHessian;

@@ -260,3 +260,66 @@ fn velocity_hessian_equals_hyper_dual_rnea() {
     let worst = velocity_hessian_against_hyper_dual(&reference_model(), 42, &["left_sole"]);
     assert!(worst < 1e-9, "reference model: {worst:e}");
 }
+
+/// `λᵀ ∂τ/∂(q, v, a)` in one pass against `λᵀ` times the analytical matrices, and its `Dual64`
+/// pass along `q_i` against `λᵀ` times the `Dual64` analytical matrices (the second derivatives).
+fn projected_against_matrices(model: &Model, seed: u64, frames: &[&str]) -> f64 {
+    use num_dual::Dual64;
+    let mut rng = Rng::new(seed);
+    let n = model.nv();
+    let mut full = AnalyticalRneaDerivatives::new(model);
+    let mut projected = ProjectedRneaDerivatives::new(model);
+    let mut full_d = AnalyticalRneaDerivatives::<Dual64>::new(model);
+    let mut projected_d = ProjectedRneaDerivatives::<Dual64>::new(model);
+    let mut worst: f64 = 0.0;
+    let mut check = |got: f64, exact: f64, what: &str| {
+        let err = (got - exact).abs() / (1.0 + exact.abs());
+        assert!(err < 1e-9, "{what}: projected {got}, from the matrices {exact}");
+        worst = worst.max(err);
+    };
+    for _ in 0..3 {
+        let c = random_case(model, &mut rng, frames);
+        let lambda = rng.vec(n, 1.0);
+        full.compute(model, &c.q, &c.v, &c.a, &c.fext);
+        projected.compute(model, &c.q, &c.v, &c.a, &c.fext, &lambda);
+        for k in 0..n {
+            let col = |m: &nalgebra::DMatrix<f64>| m.column(k).iter().zip(&lambda).map(|(t, l)| t * l).sum::<f64>();
+            check(projected.dq[k], col(&full.dtau_dq), &format!("∂/∂q_{k}"));
+            check(projected.dv[k], col(&full.dtau_dv), &format!("∂/∂v_{k}"));
+            check(projected.da[k], col(&full.dtau_da), &format!("∂/∂a_{k}"));
+        }
+        let lift = |x: &[f64]| x.iter().map(|&x| Dual64::from(x)).collect::<Vec<_>>();
+        let fext: Vec<ExternalWrench<Dual64>> = c
+            .fext
+            .iter()
+            .map(|e| ExternalWrench {
+                frame: e.frame,
+                wrench: Force { lin: Vec3::lift(&e.wrench.lin), ang: Vec3::lift(&e.wrench.ang) },
+            })
+            .collect();
+        let (v, a, l) = (lift(&c.v), lift(&c.a), lift(&lambda));
+        for i in 0..n {
+            let mut q = lift(&c.q);
+            q[i].eps = 1.0;
+            full_d.compute(model, &q, &v, &a, &fext);
+            projected_d.compute(model, &q, &v, &a, &fext, &l);
+            for k in 0..n {
+                let col = |m: &nalgebra::DMatrix<Dual64>| {
+                    m.column(k).iter().zip(&lambda).map(|(t, l)| t.eps * l).sum::<f64>()
+                };
+                check(projected_d.dq[k].eps, col(&full_d.dtau_dq), &format!("∂²/∂q_{k}∂q_{i}"));
+                check(projected_d.dv[k].eps, col(&full_d.dtau_dv), &format!("∂²/∂v_{k}∂q_{i}"));
+                check(projected_d.da[k].eps, col(&full_d.dtau_da), &format!("∂²/∂a_{k}∂q_{i}"));
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn projected_derivatives_equal_the_analytical_matrices() {
+    let worst = projected_against_matrices(&biped(), 51, &["left_sole", "right_sole"]);
+    assert!(worst < 1e-9, "test biped: {worst:e}");
+    let worst = projected_against_matrices(&reference_model(), 52, &["left_sole", "right_sole"]);
+    assert!(worst < 1e-9, "reference model: {worst:e}");
+}

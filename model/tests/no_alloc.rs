@@ -35,6 +35,7 @@ fn algorithms_allocate_nothing_after_setup() {
     let mut aba = Aba::new(&model);
     let mut kinematics_hessian = KinematicsHessian::new(&model);
     let mut velocity_hessian = RneaVelocityHessian::new(&model);
+    let mut projected = ProjectedRneaDerivatives::new(&model);
     let mut h = vec![0.0; 4 * n * n];
     let mut g = vec![0.0; 2 * n];
     let weights = FrameWeights { position: Vec3([1.0, 0.5, 0.2]), ..FrameWeights::zeros() };
@@ -64,6 +65,7 @@ fn algorithms_allocate_nothing_after_setup() {
         kinematics_hessian.add_frame_gradient(&model, &data, &v, sole, &weights, &mut g);
         kinematics_hessian.add_com(&model, &data, &Vec3([0.0, 0.0, 1.0]), &mut h);
         velocity_hessian.add(&model, &data, &v, &mut h, 2 * n, 0);
+        projected.compute(&model, &q, &v, &a, &fext, &v);
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert_eq!(after - before, 0, "{} allocations in the loop", after - before);

@@ -26,14 +26,14 @@
 //!
 //! So, per point:
 //! - `(q, v) × q` of the dynamics, `λ_dynᵀ ∂²τ/∂x ∂q_i`: one pass of the
-//!   analytical RNEA derivatives ([`exo_model::AnalyticalRneaDerivatives`])
-//!   in `Dual64` per curving `q_i`, whose dual parts are `∂/∂q_i` of
-//!   `∂τ/∂q`, `∂τ/∂v` and `M`: every entry of that column at once;
+//!   λ-projected RNEA derivatives ([`exo_model::ProjectedRneaDerivatives`],
+//!   `λ_dynᵀ ∂τ/∂(q, v, a)` without the matrices) in `Dual64` per curving
+//!   `q_i`, whose dual parts are that whole column;
 //! - `(q, v) × q` of the kinematic rows: in closed form
 //!   ([`exo_model::KinematicsHessian`]) from the rows' weights on each frame's
 //!   placement and velocity and on the CoM ([`super::kinematic_rows::weights`]);
 //! - `v × v`: in closed form ([`exo_model::RneaVelocityHessian`]);
-//! - `a × q`: `λ_dynᵀ ∂M/∂q_i`, from the analytical passes above;
+//! - `a × q`: `λ_dynᵀ ∂M/∂q_i`, from the same passes;
 //! - `w × q`: `−∂(J(q) λ_dyn)/∂q_i` of each contact frame, one `Dual64`
 //!   forward-kinematics pass per `q_i` with `v = λ_dyn`;
 //! - the cost's diagonal.
@@ -49,13 +49,13 @@
 
 use num_dual::{Dual64, HyperDual64};
 
-use exo_model::{FrameWeights, KinematicsHessian, RneaVelocityHessian, forward_kinematics};
+use exo_model::{FrameWeights, KinematicsHessian, ProjectedRneaDerivatives, RneaVelocityHessian, forward_kinematics};
 
 use exo_model::spatial::{Force, Motion, Transform, Vec3};
 use exo_model::{
-    AnalyticalRneaDerivatives, Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar,
-    forward_kinematics_acceleration, forward_kinematics_acceleration_of, forward_kinematics_velocity,
-    frame_classical_acceleration, frame_velocity, rnea,
+    Data, ExternalWrench, JointKind, Model, ReferenceFrame, Scalar, forward_kinematics_acceleration,
+    forward_kinematics_acceleration_of, forward_kinematics_velocity, frame_classical_acceleration, frame_velocity,
+    rnea,
 };
 
 use super::KinematicsReady;
@@ -234,9 +234,10 @@ pub(super) struct HessianWorkspace {
     zero_r: Vec<f64>,
     /// `Q(e_i)` of the velocity polarization.
     q_unit: Vec<f64>,
-    /// The analytical RNEA derivatives in `Dual64`, its inputs, and
-    /// `λ_dynᵀ ∂²τ/∂x_a ∂q_b` at `[b (nq + nv) + a]`.
-    analytical: AnalyticalRneaDerivatives<Dual64>,
+    /// `λ_dynᵀ ∂τ/∂(q, v, a)` in `Dual64` (its passes along each curving `q_b` give
+    /// `λ_dynᵀ ∂²τ/∂x ∂q_b`), λ_dyn lifted, and `λ_dynᵀ ∂²τ/∂x_a ∂q_b` at `[b (nq + nv) + a]`.
+    projected: ProjectedRneaDerivatives<Dual64>,
+    lambda_dyn_d: Vec<Dual64>,
     /// Placements and motions of the point with no seed, restored after each pair.
     base_li: Vec<Transform<HyperDual64>>,
     base_o: Vec<Transform<HyperDual64>>,
@@ -276,7 +277,8 @@ impl HessianWorkspace {
             vr: vec![0.0; nv],
             zero_r: vec![0.0; nv],
             q_unit: vec![0.0; nv],
-            analytical: AnalyticalRneaDerivatives::new(model),
+            projected: ProjectedRneaDerivatives::new(model),
+            lambda_dyn_d: vec![Dual64::from(0.0); nv],
             base_li: vec![Transform::identity(); model.joints.len()],
             base_o: vec![Transform::identity(); model.joints.len()],
             base_v: vec![Motion::zeros(); model.joints.len()],
@@ -371,7 +373,7 @@ impl Inputs<'_> {
                 ws.vr[i] = 0.0;
             }
         }
-        // (q, v) × q of the dynamics: one dual pass of the analytical derivatives per curving q_b.
+        // (q, v) × q of the dynamics: one dual pass of the λ-projected derivatives per curving q_b.
         for i in 0..nv {
             ws.qd[i] = Dual64::from(x[iq + i]);
             ws.vd[i] = Dual64::from(x[iv + i]);
@@ -386,21 +388,22 @@ impl Inputs<'_> {
                 wrench: Force { lin: Vec3([d(0), d(1), d(2)]), ang: Vec3([d(3), d(4), d(5)]) },
             });
         }
+        for (k, &lam) in lambda_dyn.iter().enumerate() {
+            ws.lambda_dyn_d[k] = Dual64::from(lam);
+        }
         for (b, _) in &s.curving {
             let b = *b;
             ws.qd[b].eps = 1.0;
-            ws.analytical.compute(model, &ws.qd, &ws.vd, &ws.ad, &ws.fext_d);
+            ws.projected.compute(model, &ws.qd, &ws.vd, &ws.ad, &ws.fext_d, &ws.lambda_dyn_d);
             ws.qd[b].eps = 0.0;
+            let pr = &ws.projected;
             let row = &mut ws.dyn_second[b * (nq + nv)..(b + 1) * (nq + nv)];
             for (a, out) in row.iter_mut().enumerate() {
-                let col = if a < nq { ws.analytical.dtau_dq.column(a) } else { ws.analytical.dtau_dv.column(a - nq) };
-                *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
+                *out = if a < nq { pr.dq[a].eps } else { pr.dv[a - nq].eps };
             }
-            // And `λ_dynᵀ ∂M/∂q_b`, the a × q entries of the dynamics (M = ∂τ/∂a is symmetric).
-            let row = &mut ws.a_second[b * nv..(b + 1) * nv];
-            for (j, out) in row.iter_mut().enumerate() {
-                let col = ws.analytical.dtau_da.column(j);
-                *out = col.iter().zip(lambda_dyn).map(|(t, &lam)| lam * t.eps).sum();
+            // And `λ_dynᵀ ∂M/∂q_b` (`∂/∂q_b` of `λ_dynᵀ ∂τ/∂a`), the a × q entries of the dynamics.
+            for (j, out) in ws.a_second[b * nv..(b + 1) * nv].iter_mut().enumerate() {
+                *out = pr.da[j].eps;
             }
         }
         // The kinematic rows' (q, v) × q entries. Without contact accelerations, in closed form
@@ -481,7 +484,7 @@ impl Inputs<'_> {
             k += 1;
         }
         // a × q: ∂(M(q) λ_dyn + Σ J_cᵀ λ_acc,c)/∂q_i. Without contact accelerations, the first
-        // term alone, from the analytical passes above. With them, the second term comes from the
+        // term alone, from the projected passes above. With them, the second term comes from the
         // contact-acceleration rows `J_c a + J̇_c v` (the last rows of the kinematic ones): RNEA
         // with gravity off, v = 0, a = λ_dyn and the wrenches −λ_acc,c at the contact frames.
         for i in 0..nv {
