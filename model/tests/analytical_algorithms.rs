@@ -206,6 +206,16 @@ fn a_dual_pass_gives_second_derivatives_equal_to_hyper_dual_rnea() {
     assert!(worst < 1e-10 * largest, "largest difference {worst:e} (largest entry {largest:e})");
 }
 
+/// The wrenches in another scalar (derivative parts zero).
+fn lift_wrenches<S: Scalar>(fext: &[ExternalWrench<f64>]) -> Vec<ExternalWrench<S>> {
+    fext.iter()
+        .map(|e| ExternalWrench {
+            frame: e.frame,
+            wrench: Force { lin: Vec3::lift(&e.wrench.lin), ang: Vec3::lift(&e.wrench.ang) },
+        })
+        .collect()
+}
+
 /// `∂²(λᵀτ)/∂v²` in closed form against hyper-dual RNEA (gravity, `a` and wrenches included:
 /// they must not change it), entry by entry.
 fn velocity_hessian_against_hyper_dual(model: &Model, seed: u64, frames: &[&str]) -> f64 {
@@ -223,14 +233,7 @@ fn velocity_hessian_against_hyper_dual(model: &Model, seed: u64, frames: &[&str]
         let mut h = vec![0.0; n * n];
         closed.add(model, &data, &lambda, &mut h, n, 0);
         let lift = |x: &[f64]| x.iter().map(|&x| HyperDual64::from(x)).collect::<Vec<_>>();
-        let fext: Vec<ExternalWrench<HyperDual64>> = c
-            .fext
-            .iter()
-            .map(|e| ExternalWrench {
-                frame: e.frame,
-                wrench: Force { lin: Vec3::lift(&e.wrench.lin), ang: Vec3::lift(&e.wrench.ang) },
-            })
-            .collect();
+        let fext: Vec<ExternalWrench<HyperDual64>> = lift_wrenches(&c.fext);
         let (q, a) = (lift(&c.q), lift(&c.a));
         for i in 0..n {
             for j in 0..=i {
@@ -289,14 +292,7 @@ fn projected_against_matrices(model: &Model, seed: u64, frames: &[&str]) -> f64 
             check(projected.da[k], col(&full.dtau_da), &format!("∂/∂a_{k}"));
         }
         let lift = |x: &[f64]| x.iter().map(|&x| Dual64::from(x)).collect::<Vec<_>>();
-        let fext: Vec<ExternalWrench<Dual64>> = c
-            .fext
-            .iter()
-            .map(|e| ExternalWrench {
-                frame: e.frame,
-                wrench: Force { lin: Vec3::lift(&e.wrench.lin), ang: Vec3::lift(&e.wrench.ang) },
-            })
-            .collect();
+        let fext: Vec<ExternalWrench<Dual64>> = lift_wrenches(&c.fext);
         let (v, a, l) = (lift(&c.v), lift(&c.a), lift(&lambda));
         for i in 0..n {
             let mut q = lift(&c.q);
