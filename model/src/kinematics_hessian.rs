@@ -182,17 +182,17 @@ impl KinematicsHessian {
         let p = x.trans;
         let (_, g_axial) = rotation_weights(w, &x.rot);
         let chain = &model.supports[body];
-        let m = chain.len();
-        let mut below = Motion::zeros();
-        // Walk the chain leaves first, so that `below` is W_a when joint a is reached.
         let mut vel = Motion::zeros();
-        for &j in chain.iter() {
-            vel = vel + world_subspace(&model.joints[j], &data.o_x_i[j]).scale(v[model.joints[j].idx]);
+        for (a, &j) in chain.iter().enumerate() {
+            self.s[a] = world_subspace(&model.joints[j], &data.o_x_i[j]);
+            vel = vel + self.s[a].scale(v[model.joints[j].idx]);
         }
         let (wp, wl, ww) = (&w.position, &w.linear_velocity, &w.angular_velocity);
-        for a in (0..m).rev() {
-            let joint = &model.joints[chain[a]];
-            let s = world_subspace(joint, &data.o_x_i[chain[a]]);
+        // Walk the chain leaves first, so that `below` is W_a when joint a is reached.
+        let mut below = Motion::zeros();
+        for (a, &j) in chain.iter().enumerate().rev() {
+            let joint = &model.joints[j];
+            let s = self.s[a];
             let u = s.lin + s.ang.cross(&p);
             let dv = s.cross_motion(&below);
             let dl = dv.lin + dv.ang.cross(&p) + vel.ang.cross(&u);

@@ -49,17 +49,10 @@ impl RneaVelocityHessian {
     }
 
     /// Adds `∂²(λᵀτ)/∂v²` at the placements of `data` ([`crate::forward_kinematics`] of `q`) to
-    /// `h`, a dense row-major `stride × stride` matrix, at rows and columns `offset + k` (`k` the
-    /// coordinate index), both triangles.
-    pub fn add(
-        &mut self,
-        model: &Model,
-        data: &Data<f64>,
-        lambda: &[f64],
-        h: &mut [f64],
-        stride: usize,
-        offset: usize,
-    ) {
+    /// `h`, a dense row-major `nv × nv` matrix indexed by coordinate, both triangles.
+    pub fn add(&mut self, model: &Model, data: &Data<f64>, lambda: &[f64], h: &mut [f64]) {
+        let stride = model.nv();
+        debug_assert_eq!(h.len(), stride * stride);
         for (i, joint) in model.joints.iter().enumerate() {
             let s = world_subspace(joint, &data.o_x_i[i]);
             self.s[i] = s;
@@ -92,14 +85,14 @@ impl RneaVelocityHessian {
             let sb = self.s[b];
             let kb = &self.k[b];
             let k_sb = apply(kb, &sb);
-            let ib = offset + joint_b.idx;
+            let ib = joint_b.idx;
             for &a in &model.supports[b] {
                 let sa = self.s[a];
                 let mut val = sa.dot(&k_sb) + sb.dot(&apply(kb, &sa));
                 if a != b {
                     val += sa.cross_motion(&sb).dot(&self.p[b]);
                 }
-                let ia = offset + model.joints[a].idx;
+                let ia = model.joints[a].idx;
                 h[ia * stride + ib] += val;
                 if ia != ib {
                     h[ib * stride + ia] += val;

@@ -231,7 +231,7 @@ fn velocity_hessian_against_hyper_dual(model: &Model, seed: u64, frames: &[&str]
         let lambda = rng.vec(n, 1.0);
         forward_kinematics(model, &mut data, &c.q);
         let mut h = vec![0.0; n * n];
-        closed.add(model, &data, &lambda, &mut h, n, 0);
+        closed.add(model, &data, &lambda, &mut h);
         let lift = |x: &[f64]| x.iter().map(|&x| HyperDual64::from(x)).collect::<Vec<_>>();
         let fext: Vec<ExternalWrench<HyperDual64>> = lift_wrenches(&c.fext);
         let (q, a) = (lift(&c.q), lift(&c.a));

@@ -38,6 +38,7 @@ fn algorithms_allocate_nothing_after_setup() {
     let mut projected = ProjectedRneaDerivatives::new(&model);
     let mut h = vec![0.0; 4 * n * n];
     let mut g = vec![0.0; 2 * n];
+    let mut vv = vec![0.0; n * n];
     let weights = FrameWeights { position: Vec3([1.0, 0.5, 0.2]), ..FrameWeights::zeros() };
     let q = vec![0.1; n];
     let v = vec![0.2; n];
@@ -64,7 +65,7 @@ fn algorithms_allocate_nothing_after_setup() {
         kinematics_hessian.add_frame(&model, &data, &v, sole, &weights, &mut h);
         kinematics_hessian.add_frame_gradient(&model, &data, &v, sole, &weights, &mut g);
         kinematics_hessian.add_com(&model, &data, &Vec3([0.0, 0.0, 1.0]), &mut h);
-        velocity_hessian.add(&model, &data, &v, &mut h, 2 * n, 0);
+        velocity_hessian.add(&model, &data, &v, &mut vv);
         projected.compute(&model, &q, &v, &a, &fext, &v);
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);

@@ -361,11 +361,13 @@ impl Inputs<'_> {
         // `H_ij = Q(e_i + e_j) − Q(e_i) − Q(e_j)`, from real RNEA passes.
         ws.qr.copy_from_slice(&x[iq..iq + nv]);
         ws.vr.fill(0.0);
-        let closed_vv = acc_feet.is_empty();
-        if closed_vv {
+        // Points with contact-acceleration rows (a domain's first knot) take the dual-number
+        // passes below; the others the closed forms.
+        let accelerations = !acc_feet.is_empty();
+        if !accelerations {
             forward_kinematics(model, &mut ws.real, &ws.qr);
             ws.vv.fill(0.0);
-            ws.rnea_vv.add(model, &ws.real, lambda_dyn, &mut ws.vv, nv, 0);
+            ws.rnea_vv.add(model, &ws.real, lambda_dyn, &mut ws.vv);
         } else {
             for i in 0..nv {
                 ws.vr[i] = 1.0;
@@ -411,15 +413,13 @@ impl Inputs<'_> {
         // velocity and on the CoM. With them (a domain's first knot), by hyper-dual passes: forward
         // kinematics once with no seed, then per pair only the subtrees its seeds move, restored
         // afterwards.
-        let accelerations = Transcription::acceleration_feet(pb, pt).next().is_some();
         let kin_rows = &self.kinematic[p];
         debug_assert_eq!(accelerations, kinematic_rows::needs_accelerations(kin_rows));
         let closed_form = rows.n_kinematic > 0 && !accelerations;
         if closed_form {
             let n2 = nq + nv;
-            ws.kin_h.iter_mut().for_each(|h| *h = 0.0);
-            // `ws.real` holds the placements of q (the v × v block above; closed form there too).
-            debug_assert!(closed_vv);
+            ws.kin_h.fill(0.0);
+            // `ws.real` holds the placements of q (the v × v block above, closed form there too).
             ws.vr.copy_from_slice(&x[iv..iv + nv]);
             let com = kinematic_rows::weights(kin_rows, lambda_kin, &mut ws.frame_weights);
             for (frame, w) in &ws.frame_weights {
@@ -440,7 +440,7 @@ impl Inputs<'_> {
         for (pair, &(a, b)) in s.qv_pairs.iter().enumerate() {
             if a >= nq && b >= nq {
                 let (i, j) = (a - nq, b - nq);
-                vals[k] = if closed_vv {
+                vals[k] = if !accelerations {
                     ws.vv[i * nv + j]
                 } else if i == j {
                     2.0 * ws.q_unit[i]
@@ -491,7 +491,7 @@ impl Inputs<'_> {
             ws.qd[i] = Dual64::from(x[iq + i]);
             ws.lambda_d[i] = Dual64::from(lambda_dyn[i]);
         }
-        if acc_feet.is_empty() {
+        if !accelerations {
             for (i, coupled) in &s.curving {
                 for &j in coupled {
                     vals[k] = ws.a_second[*i * nv + j];
