@@ -34,8 +34,9 @@ use crate::stack_of_tasks::{
 pub struct PassiveSettings {
     /// Control period [s].
     pub dt: f64,
-    /// DCM feedback (2.18): `k_p`, `k_i`, `k_d` per horizontal axis.
-    pub dcm_kp: [f64; 2],
+    /// DCM feedback (2.18): `k_p`, `k_i`, `k_d` per horizontal axis; `k_p` derived when absent
+    /// ([`TaskGains::derive`]).
+    pub dcm_kp: Option<[f64; 2]>,
     pub dcm_ki: [f64; 2],
     pub dcm_kd: [f64; 2],
     /// Bound on `|∫(ξ* − ξ)|` per axis [m s] (anti wind-up).
@@ -43,18 +44,19 @@ pub struct PassiveSettings {
     /// Cut-off [Hz] of the low-pass on the finite difference of ξ (for k_d).
     pub dcm_velocity_cutoff: f64,
     /// Admittance gain A of (2.19) per axis [1/s²].
-    pub admittance: [f64; 2],
-    /// Feet pose tasks (2.38)–(2.40): stiffness and damping.
-    pub feet_kp: f64,
-    pub feet_kd: f64,
+    pub admittance: Option<[f64; 2]>,
+    /// Feet pose tasks (2.38)–(2.40): stiffness [1/s²] and damping [1/s].
+    pub feet_kp: Option<f64>,
+    pub feet_kd: Option<f64>,
     /// Back orientation task (2.43)–(2.44).
-    pub back_kp: f64,
-    pub back_kd: f64,
+    pub back_kp: Option<f64>,
+    pub back_kd: Option<f64>,
     /// Joint posture task (2.45).
-    pub posture_kp: f64,
-    pub posture_kd: f64,
-    /// Bound on the actuated joints' target acceleration [rad/s²].
-    pub max_joint_acceleration: f64,
+    pub posture_kp: Option<f64>,
+    pub posture_kd: Option<f64>,
+    /// One bound on every actuated joint's target acceleration [rad/s²] (2.29) instead of the
+    /// model's ([`joint_acceleration_caps`]).
+    pub max_joint_acceleration: Option<f64>,
     /// Horizon [s] over which the position limits are kept (2.29).
     pub bound_horizon: f64,
     /// PD (2.46) on the actuated joints, from the model ([`joint_pd_gains`]): joint j's
@@ -122,6 +124,92 @@ pub fn joint_pd_gains(model: &Model, s: &PassiveSettings) -> (Vec<f64>, Vec<f64>
         .unzip()
 }
 
+/// Task bandwidths in units of the LIP's natural frequency ω₀ ([`lip_frequency`]), by which
+/// [`TaskGains::derive`] scales the task gains to a robot's size (dynamic similarity: a biped
+/// half as tall falls √2 times faster, and its tasks must track √2 times faster). They are the
+/// gains tuned by hand on the 155 kg exoskeleton of the committed gaits, written in units of its
+/// ω₀ = 3.31 rad/s and rounded (docs/your-robot.md, "Gains").
+/// DCM feedback (2.18): `k_p = 0.9 ω₀`.
+pub const DCM_KP_PER_OMEGA: f64 = 0.9;
+/// Admittance (2.19): `A = 2.75 ω₀²`.
+pub const ADMITTANCE_PER_OMEGA2: f64 = 2.75;
+/// Feet pose tasks (2.38)–(2.40): natural frequency `6 ω₀`, critically damped.
+pub const FEET_BANDWIDTH_PER_OMEGA: f64 = 6.0;
+/// Back orientation (2.43)–(2.44) and joint posture (2.45): natural frequency `3 ω₀`, critically
+/// damped.
+pub const BACK_POSTURE_BANDWIDTH_PER_OMEGA: f64 = 3.0;
+
+/// The natural frequency `ω₀ = √(g / z₀)` of the robot's Linear Inverted Pendulum (2.17), with
+/// `z₀` the height of the CoM above the mean height of the `feet` frames in the model's neutral
+/// configuration (legs straight for the committed robots; at least 0.1 m, as the tick's ω).
+pub fn lip_frequency(model: &Model, feet: &[FrameId]) -> f64 {
+    let mut data = Data::new(model);
+    exo_model::forward_kinematics(model, &mut data, &model.neutral());
+    let com = center_of_mass(model, &mut data).0[2];
+    let soles = if feet.is_empty() {
+        0.0
+    } else {
+        feet.iter().map(|&f| frame_placement(model, &data, f).trans.0[2]).sum::<f64>() / feet.len() as f64
+    };
+    (exo_model::model::STANDARD_GRAVITY / (com - soles).max(0.1)).sqrt()
+}
+
+/// The task gains the controller runs with: each one the settings give, else derived from the
+/// LIP frequency ω₀ of the model ([`lip_frequency`], the constants above): `k_p = 0.9 ω₀` (2.18),
+/// `A = 2.75 ω₀²` (2.19), the feet tasks (2.38)–(2.40) at `6 ω₀` and the back (2.43) and
+/// posture (2.45) tasks at `3 ω₀`, critically damped (`K_p = ω_n²`, `K_d = 2 ω_n`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskGains {
+    /// ω₀ [rad/s] the derived gains come from.
+    pub omega0: f64,
+    pub dcm_kp: [f64; 2],
+    pub admittance: [f64; 2],
+    pub feet_kp: f64,
+    pub feet_kd: f64,
+    pub back_kp: f64,
+    pub back_kd: f64,
+    pub posture_kp: f64,
+    pub posture_kd: f64,
+}
+
+impl TaskGains {
+    /// The settings' gains, the missing ones derived from ω₀ of `model` with its `feet`.
+    pub fn derive(model: &Model, feet: &[FrameId], s: &PassiveSettings) -> TaskGains {
+        let w = lip_frequency(model, feet);
+        let (wf, wb) = (FEET_BANDWIDTH_PER_OMEGA * w, BACK_POSTURE_BANDWIDTH_PER_OMEGA * w);
+        TaskGains {
+            omega0: w,
+            dcm_kp: s.dcm_kp.unwrap_or([DCM_KP_PER_OMEGA * w; 2]),
+            admittance: s.admittance.unwrap_or([ADMITTANCE_PER_OMEGA2 * w * w; 2]),
+            feet_kp: s.feet_kp.unwrap_or(wf * wf),
+            feet_kd: s.feet_kd.unwrap_or(2.0 * wf),
+            back_kp: s.back_kp.unwrap_or(wb * wb),
+            back_kd: s.back_kd.unwrap_or(2.0 * wb),
+            posture_kp: s.posture_kp.unwrap_or(wb * wb),
+            posture_kd: s.posture_kd.unwrap_or(2.0 * wb),
+        }
+    }
+}
+
+/// The bound on each actuated joint's target acceleration (2.29) [rad/s²], in actuated order:
+/// `max_joint_acceleration` when the settings give one, else the joint's effort limit over its
+/// drive's reflected inertia `J_j` (the armature; `M_jj(q = 0)` for a joint without one, as in
+/// [`joint_pd_gains`]), the acceleration the drive's whole torque gives its own rotor and so
+/// the most it can give the joint under any load.
+pub fn joint_acceleration_caps(model: &Model, s: &PassiveSettings) -> Vec<f64> {
+    let mut data = Data::new(model);
+    let m = exo_model::crba(model, &mut data, &vec![0.0; model.nq()]);
+    model
+        .actuated()
+        .map(|j| {
+            s.max_joint_acceleration.unwrap_or_else(|| {
+                let id = if j.armature > 0.0 { j.armature } else { m[(j.idx, j.idx)] };
+                j.limits.effort / id
+            })
+        })
+        .collect()
+}
+
 /// Gain `α = dt / (dt + 1/(2π f_c))` of the first-order low-pass `y += α (x − y)` sampled at
 /// `dt` (backward Euler of `ẏ = 2π f_c (x − y)`); 1 (no filter) for `f_c = 0`.
 pub fn velocity_filter_gain(cutoff_hz: f64, dt: f64) -> f64 {
@@ -132,19 +220,19 @@ impl Default for PassiveSettings {
     fn default() -> Self {
         PassiveSettings {
             dt: 1e-3,
-            dcm_kp: [3.0, 3.0],
+            dcm_kp: None,
             dcm_ki: [0.0, 0.0],
             dcm_kd: [0.0, 0.0],
             dcm_integral_limit: 0.1,
             dcm_velocity_cutoff: 20.0,
-            admittance: [30.0, 30.0],
-            feet_kp: 400.0,
-            feet_kd: 40.0,
-            back_kp: 100.0,
-            back_kd: 20.0,
-            posture_kp: 100.0,
-            posture_kd: 20.0,
-            max_joint_acceleration: 200.0,
+            admittance: None,
+            feet_kp: None,
+            feet_kd: None,
+            back_kp: None,
+            back_kd: None,
+            posture_kp: None,
+            posture_kd: None,
+            max_joint_acceleration: None,
             bound_horizon: 0.05,
             pd_saturation_error: PD_SATURATION_ERROR,
             pd_max_bandwidth: PD_MAX_BANDWIDTH,
@@ -184,23 +272,23 @@ impl PassiveSettings {
     pub fn validate(&self) -> Result<(), String> {
         let named = [
             ("dt", self.dt),
-            ("dcm_kp[0]", self.dcm_kp[0]),
-            ("dcm_kp[1]", self.dcm_kp[1]),
+            ("dcm_kp[0]", self.dcm_kp.map_or(0.0, |k| k[0])),
+            ("dcm_kp[1]", self.dcm_kp.map_or(0.0, |k| k[1])),
             ("dcm_ki[0]", self.dcm_ki[0]),
             ("dcm_ki[1]", self.dcm_ki[1]),
             ("dcm_kd[0]", self.dcm_kd[0]),
             ("dcm_kd[1]", self.dcm_kd[1]),
             ("dcm_integral_limit", self.dcm_integral_limit),
             ("dcm_velocity_cutoff", self.dcm_velocity_cutoff),
-            ("admittance[0]", self.admittance[0]),
-            ("admittance[1]", self.admittance[1]),
-            ("feet_kp", self.feet_kp),
-            ("feet_kd", self.feet_kd),
-            ("back_kp", self.back_kp),
-            ("back_kd", self.back_kd),
-            ("posture_kp", self.posture_kp),
-            ("posture_kd", self.posture_kd),
-            ("max_joint_acceleration", self.max_joint_acceleration),
+            ("admittance[0]", self.admittance.map_or(0.0, |a| a[0])),
+            ("admittance[1]", self.admittance.map_or(0.0, |a| a[1])),
+            ("feet_kp", self.feet_kp.unwrap_or(0.0)),
+            ("feet_kd", self.feet_kd.unwrap_or(0.0)),
+            ("back_kp", self.back_kp.unwrap_or(0.0)),
+            ("back_kd", self.back_kd.unwrap_or(0.0)),
+            ("posture_kp", self.posture_kp.unwrap_or(0.0)),
+            ("posture_kd", self.posture_kd.unwrap_or(0.0)),
+            ("max_joint_acceleration", self.max_joint_acceleration.unwrap_or(1.0)),
             ("bound_horizon", self.bound_horizon),
             ("pd_saturation_error", self.pd_saturation_error),
             ("pd_max_bandwidth", self.pd_max_bandwidth),
@@ -218,7 +306,7 @@ impl PassiveSettings {
         }
         for (k, v) in [
             ("dt", self.dt),
-            ("max_joint_acceleration", self.max_joint_acceleration),
+            ("max_joint_acceleration", self.max_joint_acceleration.unwrap_or(1.0)),
             ("bound_horizon", self.bound_horizon),
             ("dcm_velocity_cutoff", self.dcm_velocity_cutoff),
             ("com_correction_leak", self.com_correction_leak),
@@ -397,6 +485,10 @@ pub struct PassiveController {
     /// Joints held by the posture task (2.45) alone, at the top level of the stack
     /// ([`PassiveController::hold_by_posture`]).
     posture_held: Vec<usize>,
+    /// The task gains, given or derived ([`TaskGains::derive`]).
+    gains: TaskGains,
+    /// The bound on each actuated joint's target acceleration ([`joint_acceleration_caps`]).
+    acceleration_caps: Vec<f64>,
     out: PassiveOutput,
     /// Nominal feet poses, velocities, accelerations; back orientation.
     nominal: Nominal,
@@ -439,7 +531,20 @@ impl PassiveController {
         };
         let nu = actuated.len();
         let (kp, kd) = joint_pd_gains(model, &settings);
+        let gains = TaskGains::derive(model, &feet, &settings);
+        let acceleration_caps = joint_acceleration_caps(model, &settings);
+        for (j, &a) in model.actuated().zip(&acceleration_caps) {
+            if a.is_nan() || a <= 0.0 {
+                return Err(format!(
+                    "joint `{}`: its effort limit {} over its reflected inertia gives no acceleration bound \
+                     ({a} rad/s²); set max_joint_acceleration",
+                    j.name, j.limits.effort
+                ));
+            }
+        }
         Ok(PassiveController {
+            gains,
+            acceleration_caps,
             kp,
             kd,
             v_filtered: vec![0.0; nu],
@@ -498,6 +603,17 @@ impl PassiveController {
 
     pub fn settings(&self) -> &PassiveSettings {
         &self.settings
+    }
+
+    /// The task gains it runs with, given or derived ([`TaskGains::derive`]).
+    pub fn task_gains(&self) -> &TaskGains {
+        &self.gains
+    }
+
+    /// The bound on each actuated joint's target acceleration [rad/s²], in actuated order
+    /// ([`joint_acceleration_caps`]).
+    pub fn acceleration_caps(&self) -> &[f64] {
+        &self.acceleration_caps
     }
 
     /// Holds the actuated joints `joints` (velocity indices; the arms of
@@ -588,6 +704,7 @@ impl PassiveController {
             return Err(PassiveError::NonFinite("CoP"));
         }
         let s = self.settings.clone();
+        let tg = self.gains;
         self.nominal_tasks(r);
         // Measured kinematics.
         forward_kinematics_acceleration(&self.model, &mut self.data, m.q, m.v, &self.zero);
@@ -612,10 +729,10 @@ impl PassiveController {
             self.xi_dot[i] += alpha * (raw - self.xi_dot[i]);
             self.xi_prev[i] = xi[i];
             let xi_dot_ref = r.com_vel[i] + r.com_acc[i] / omega;
-            p_d[i] = r.cop[i] - (1.0 + s.dcm_kp[i] / omega) * e - s.dcm_ki[i] / omega * self.integral[i]
+            p_d[i] = r.cop[i] - (1.0 + tg.dcm_kp[i] / omega) * e - s.dcm_ki[i] / omega * self.integral[i]
                 + s.dcm_kd[i] * (xi_dot_ref - self.xi_dot[i]);
             // Admittance (2.19): c̈^d = c̈* + A (p − p^d).
-            cdd_d[i] = r.com_acc[i] + s.admittance[i] * (m.cop[i] - p_d[i]);
+            cdd_d[i] = r.com_acc[i] + tg.admittance[i] * (m.cop[i] - p_d[i]);
         }
         // Level 0: feet poses (2.38)–(2.40); with a swing command, the swing foot's rows are the
         // swing joints' instead (3.29)–(3.31).
@@ -638,7 +755,7 @@ impl PassiveController {
             let jac = frame_jacobian(&self.model, &mut self.data, f, ReferenceFrame::LocalWorldAligned);
             for i in 0..6 {
                 let e = if i < 3 { ep[i] } else { er[i - 3] };
-                let target = na6[i] + s.feet_kp * e + s.feet_kd * (nv6[i] - cur[i]);
+                let target = na6[i] + tg.feet_kp * e + tg.feet_kd * (nv6[i] - cur[i]);
                 self.b[0][rows0 + i] = target - d6[i];
                 for j in 0..nv {
                     self.a[0][(rows0 + i) * nv + j] = jac[(i, j)];
@@ -652,7 +769,7 @@ impl PassiveController {
             let row = &mut self.a[0][rows0 * nv..(rows0 + 1) * nv];
             row.fill(0.0);
             row[j] = 1.0;
-            self.b[0][rows0] = r.a[j] + s.posture_kp * (r.q[j] - m.q[j]) + s.posture_kd * (r.v[j] - m.v[j]);
+            self.b[0][rows0] = r.a[j] + tg.posture_kp * (r.q[j] - m.q[j]) + tg.posture_kd * (r.v[j] - m.v[j]);
             rows0 += 1;
         }
         if let Some(sw) = swing {
@@ -677,8 +794,8 @@ impl PassiveController {
             let jac = frame_jacobian(&self.model, &mut self.data, self.back, ReferenceFrame::LocalWorldAligned);
             for i in 0..3 {
                 let target = self.nominal.back_alpha[i]
-                    + s.back_kp * er[i]
-                    + s.back_kd * (self.nominal.back_omega[i] - vel.ang.0[i]);
+                    + tg.back_kp * er[i]
+                    + tg.back_kd * (self.nominal.back_omega[i] - vel.ang.0[i]);
                 self.b[2][i] = target - drift.ang.0[i];
                 for j in 0..nv {
                     self.a[2][i * nv + j] = jac[(3 + i, j)];
@@ -707,15 +824,15 @@ impl PassiveController {
             for j in 0..nv {
                 self.a[3][i * nv + j] = if i == j { 1.0 } else { 0.0 };
             }
-            self.b[3][i] = r.a[i] + s.posture_kp * (r.q[i] - m.q[i]) + s.posture_kd * (r.v[i] - m.v[i]);
+            self.b[3][i] = r.a[i] + tg.posture_kp * (r.q[i] - m.q[i]) + tg.posture_kd * (r.v[i] - m.v[i]);
         }
         // Joint position, velocity and acceleration limits of the actuated joints as bounds on
         // q̈ (2.29), relaxed in a fixed order where they cannot all hold (`joint_limit_bounds`).
         let h = s.bound_horizon.max(s.dt);
         let mut relaxed = 0;
-        for &j in &self.actuated {
+        for (&j, &a_max) in self.actuated.iter().zip(&self.acceleration_caps) {
             let lim = &self.model.joints[self.joint_of[j]].limits;
-            let b = joint_limit_bounds(m.q[j], m.v[j], lim, s.max_joint_acceleration, s.dt, h);
+            let b = joint_limit_bounds(m.q[j], m.v[j], lim, a_max, s.dt, h);
             self.lower[j] = b.lower;
             self.upper[j] = b.upper;
             relaxed += usize::from(b.relaxed_velocity) + usize::from(b.relaxed_position);
@@ -736,8 +853,7 @@ impl PassiveController {
         let mut fallback = SotFallback::None;
         for attempt in [SotFallback::None, SotFallback::AccelerationBoundOnly] {
             if attempt == SotFallback::AccelerationBoundOnly {
-                let a = s.max_joint_acceleration;
-                for &j in &self.actuated {
+                for (&j, &a) in self.actuated.iter().zip(&self.acceleration_caps) {
                     self.lower[j] = -a;
                     self.upper[j] = a;
                 }

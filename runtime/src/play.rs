@@ -488,16 +488,21 @@ pub fn play(
     let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
     let mut passive = PassiveController::new(model, &frames, &plant_settings.imu_frame, settings.controller.clone())
         .map_err(|e| setup(format!("controller: {e}")))?;
-    // The stack bounds every joint's acceleration by `max_joint_acceleration` (2.29): a gait that
-    // needs more could not be followed even on its nominal state.
-    let a_max = passive.settings().max_joint_acceleration;
+    // The stack bounds every joint's acceleration (2.29), by `max_joint_acceleration` or the
+    // joint's own cap (`joint_acceleration_caps`): a gait that needs more could not be followed
+    // even on its nominal state.
+    let caps = passive.acceleration_caps();
     for k in &art.knots {
-        for j in model.actuated() {
+        for (j, &a_max) in model.actuated().zip(caps) {
             if k.a[j.idx].abs() > a_max {
+                let source = match passive.settings().max_joint_acceleration {
+                    Some(_) => "max_joint_acceleration".to_owned(),
+                    None => format!("acceleration bound (effort {} N·m over its drive's inertia)", j.limits.effort),
+                };
                 return Err(setup(format!(
                     "{origin}: the gait's acceleration of `{}` reaches {:.1} rad/s² at t = {:.3} s, above the \
-                     controller's max_joint_acceleration = {a_max} (set it in the robot description's [gains] \
-                     or with --gain max_joint_acceleration=…)",
+                     controller's {source} = {a_max:.1} rad/s² (set max_joint_acceleration in the robot \
+                     description's [gains] or with --gain max_joint_acceleration=…)",
                     j.name,
                     k.a[j.idx].abs(),
                     k.t
@@ -508,6 +513,11 @@ pub fn play(
     let groups = settings.robot_description.joint_groups(model, &frames, &plant_settings.imu_frame).map_err(setup)?;
     passive.hold_by_posture(&groups.arms).map_err(|e| setup(format!("controller: {e}")))?;
     let dt = passive.settings().dt;
+    // For the log's metadata: the gains the walk runs with, given or derived (`TaskGains::derive`).
+    let gains_metadata = [
+        ("task_gains".to_owned(), format!("{:?}", passive.task_gains())),
+        ("joint_acceleration_bounds".to_owned(), format!("{:?}", passive.acceleration_caps())),
+    ];
     let mut ctl = match settings.kind {
         ControllerKind::Passive => Controller::Passive(Box::new(passive)),
         ControllerKind::Tr | ControllerKind::Op => Controller::Split(Box::new(
@@ -569,7 +579,9 @@ pub fn play(
                 joint_names: model.actuated_names(),
                 foot_names: feet.iter().map(|f| f.name.clone()).collect(),
                 sot_levels: vec!["feet".into(), "com".into(), "back".into(), "posture".into()],
-                metadata: [("artifact".to_owned(), origin.to_owned())].into_iter().collect(),
+                metadata: std::iter::once(("artifact".to_owned(), origin.to_owned()))
+                    .chain(gains_metadata.iter().cloned())
+                    .collect(),
                 robot: Some((robot, art.model_urdf.clone())),
             },
         )

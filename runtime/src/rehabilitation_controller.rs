@@ -902,8 +902,8 @@ impl RehabilitationController {
                 q: &self.sw_q[..n],
                 v: &self.sw_v[..n],
                 a: &self.sw_a[..n],
-                kp: self.passive.settings().feet_kp,
-                kd: self.passive.settings().feet_kd,
+                kp: self.passive.task_gains().feet_kp,
+                kd: self.passive.task_gains().feet_kd,
                 tau: &self.sw_tau[..n],
             };
             // 4. SoT₂ → the support leg.

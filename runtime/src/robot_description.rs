@@ -13,7 +13,10 @@
 //! - `[joint_groups]`: the legs are the joints between the root and a sole, the torso those
 //!   between the root and the IMU, the arms every other actuated joint ([`JointGroups::derive`]);
 //! - `[gains]`: [`PassiveSettings`], whose joint PD is derived from each joint's effort limit
-//!   and reflected inertia ([`crate::passive_controller::joint_pd_gains`]).
+//!   and reflected inertia ([`crate::passive_controller::joint_pd_gains`]), its task gains from
+//!   the LIP frequency ω₀ = √(g/z₀) of the model ([`crate::passive_controller::TaskGains::derive`])
+//!   and its joint acceleration bounds from the effort limits and the drives' inertia
+//!   ([`crate::passive_controller::joint_acceleration_caps`]).
 //!
 //! ```toml
 //! imu_frame = "back_imu"

@@ -299,7 +299,11 @@ fn fuzz_campaign_file() {
     // `exo-run campaign FILE`: the shipped campaigns mutated. What is accepted has a bounded,
     // finite, increasing grid and at least one controller.
     use exo_run::campaign::{Campaign as CampaignFile, MAX_RUNS};
-    let origin = Path::new("fuzz/campaign.toml");
+    // Beside the shipped campaigns, so that their relative paths (the robot description, which
+    // is read with the file) resolve.
+    let origin = root().join("campaigns").join("fuzz-campaign.toml");
+    let origin = origin.as_path();
+    let origin_name = origin.display().to_string();
     let seeds: Vec<Vec<u8>> = ["smoke.toml", "figure_4_7.toml", "figure_3_16.toml"]
         .iter()
         .map(|f| std::fs::read(root().join("campaigns").join(f)).unwrap())
@@ -323,7 +327,7 @@ fn fuzz_campaign_file() {
                 let _ = c.patient(&cell).phase(0.5);
                 Ok(Outcome::Accepted)
             }
-            Err(e) => fuzz::refused(&e.to_string(), "fuzz/campaign.toml"),
+            Err(e) => fuzz::refused(&e.to_string(), &origin_name),
         }
     };
     run_campaign("campaign", &seeds, 3000, &check);

@@ -274,13 +274,13 @@ fn dcm_feedback_and_admittance_follow_their_formulas_on_dcm_errors() {
     let (art, model) = flatfoot();
     let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
     let settings = PassiveSettings {
-        dcm_kp: [2.0, 5.0],
+        dcm_kp: Some([2.0, 5.0]),
         dcm_ki: [0.5, 1.5],
         dcm_kd: [0.1, 0.2],
-        admittance: [20.0, 40.0],
+        admittance: Some([20.0, 40.0]),
         ..PassiveSettings::default()
     };
-    let (kp, ki, kd, a) = (settings.dcm_kp, settings.dcm_ki, settings.dcm_kd, settings.admittance);
+    let (kp, ki, kd, a) = ([2.0, 5.0], settings.dcm_ki, settings.dcm_kd, [20.0, 40.0]);
     let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", settings.clone()).unwrap();
     let mut r = pb.reference();
     let g = exo_model::model::STANDARD_GRAVITY;
@@ -339,7 +339,7 @@ fn flipping_the_dcm_gain_moves_the_desired_cop_the_other_way() {
     let (mut q, v) = (r.q.clone(), r.v.clone());
     q[0] -= 0.02;
     let desired = |kp: f64| {
-        let s = PassiveSettings { dcm_kp: [kp, kp], ..PassiveSettings::default() };
+        let s = PassiveSettings { dcm_kp: Some([kp, kp]), ..PassiveSettings::default() };
         let mut ctl = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", s).unwrap();
         let out = ctl.tick(&r, &Measured { q: &q, v: &v, cop: r.cop }).unwrap();
         (out.cop_desired[0] - r.cop[0], out.com_acc_desired[0] - r.com_acc[0])
@@ -394,7 +394,7 @@ fn outside_its_limits_the_stack_still_returns_finite_bounded_accelerations() {
     let (art, model) = flatfoot();
     let pb = Playback::new(art, 10.0, "flatfoot.bin").unwrap();
     let mut ctl = controller(&model);
-    let a_max = ctl.settings().max_joint_acceleration;
+    let caps = ctl.acceleration_caps().to_vec();
     let mut r = pb.reference();
     let mut total = 0;
     for (n, t) in [0.2, 1.0, 2.3, 5.7].into_iter().enumerate() {
@@ -410,7 +410,7 @@ fn outside_its_limits_the_stack_still_returns_finite_bounded_accelerations() {
         assert!(out.relaxed_bounds > 0, "t = {t}: nothing relaxed");
         total += out.relaxed_bounds;
         assert!(out.qdd.iter().all(|x| x.is_finite()), "t = {t}: {:?}", out.qdd);
-        for j in model.actuated() {
+        for (j, a_max) in model.actuated().zip(&caps) {
             assert!(out.qdd[j.idx].abs() <= a_max + 1e-9, "t = {t} {}: q̈ {}", j.name, out.qdd[j.idx]);
         }
         assert!(out.tau.iter().all(|x| x.is_finite()));
@@ -429,7 +429,7 @@ fn gains_come_from_toml_with_errors_naming_the_field() {
     let file = dir.join("gains.toml");
     std::fs::write(&file, "pd_kp = 4000.0\ndcm_kp = [2.0, 4.0]\n").unwrap();
     let s = PassiveSettings::load(Some(&file), &["pd_kd=40".into()]).unwrap();
-    assert_eq!((s.pd_kp, s.pd_kd, s.dcm_kp), (Some(4000.0), Some(40.0), [2.0, 4.0]));
+    assert_eq!((s.pd_kp, s.pd_kd, s.dcm_kp), (Some(4000.0), Some(40.0), Some([2.0, 4.0])));
     assert_eq!(s.admittance, PassiveSettings::default().admittance);
     let err = |text: &str, over: &[&str]| {
         std::fs::write(&file, text).unwrap();
@@ -449,7 +449,7 @@ fn gains_come_from_toml_with_errors_naming_the_field() {
     let e = err("pd_kp = \"stiff\"\n", &[]);
     assert!(e.contains("pd_kp"), "{e}");
     assert!(PassiveSettings::load(Some(&dir.join("missing.toml")), &[]).unwrap_err().contains("missing.toml"));
-    let bad = PassiveSettings { posture_kd: f64::NAN, ..PassiveSettings::default() };
+    let bad = PassiveSettings { posture_kd: Some(f64::NAN), ..PassiveSettings::default() };
     let (_, model) = flatfoot();
     let e = PassiveController::new(&model, &["left_sole", "right_sole"], "back_imu", bad).err().unwrap();
     assert!(e.contains("posture_kd"), "{e}");

@@ -292,7 +292,7 @@ fn the_dcm_feedback_has_authority_under_a_push_and_a_mass_error() {
     use exo_run::play::{PlaySettings, play, read_artifact};
     let art = read_artifact(&root().join("generated/flatfoot.bin"), None).unwrap();
     let model = exo_model::parse_urdf(&art.model_urdf, "flatfoot.bin", exo_model::BaseKind::Floating).unwrap();
-    let off = PassiveSettings { dcm_kp: [0.0; 2], admittance: [0.0; 2], ..PassiveSettings::default() };
+    let off = PassiveSettings { dcm_kp: Some([0.0; 2]), admittance: Some([0.0; 2]), ..PassiveSettings::default() };
     let run = |controller: &PassiveSettings, perturbation: &str| {
         let settings = PlaySettings {
             controller: controller.clone(),

@@ -83,13 +83,97 @@ fn what_the_runtime_derives_is_what_the_committed_descriptions_write() {
             written.plant_settings(&model, feet).unwrap(),
             "{dir}"
         );
-        assert_eq!(derived.passive_settings(None, &[]).unwrap(), written.passive_settings(None, &[]).unwrap());
+        // Atalante's file pins its hand-tuned task gains (below); the small biped's derives them.
+        if dir == "minibiped" {
+            assert_eq!(derived.passive_settings(None, &[]).unwrap(), written.passive_settings(None, &[]).unwrap());
+        }
     }
     // A robot with no IMU-named frame: the root link; with two, the root link too.
     let mut model = common::model();
     assert_eq!(exo_run::robot_description::derived_imu_frame(&model), "back_imu");
     model.add_frame("chest_imu", 0, exo_model::spatial::Transform::identity()).unwrap();
     assert_eq!(exo_run::robot_description::derived_imu_frame(&model), model.root_link);
+}
+
+/// The task gains derived from the LIP frequency ω₀ = √(g/z₀) (`TaskGains::derive`): z₀ (the
+/// neutral pose's) checked against the CoM height the optimizer computed for the gait (its knots'
+/// mean, within 2 cm); on the exoskeleton the derivation
+/// comes within 1.5 % of the gains tuned by hand on it (its committed robot file), so the rule
+/// is that tuning expressed in units of ω₀; each gain scales as ω₀ or ω₀², so the small biped,
+/// 0.64 m tall at the CoM against 0.89, gets its gains √(0.89/0.64) or 0.89/0.64 times higher; a
+/// gain given in the settings wins. The acceleration bounds are each joint's effort over its
+/// drive's inertia, above every committed gait's own accelerations.
+#[test]
+fn task_gains_and_acceleration_bounds_are_derived_from_the_model() {
+    use exo_run::passive_controller::{PassiveController, PassiveSettings, TaskGains, lip_frequency};
+    let g = exo_model::model::STANDARD_GRAVITY;
+    let mut omegas = Vec::new();
+    for (dir, artifact) in [
+        ("atalante", "generated/flatfoot.bin"),
+        ("atalante", "generated/footrolling.bin"),
+        ("minibiped", ARTIFACT),
+        ("minihumanoid", HUMANOID),
+    ] {
+        let art = read_artifact(&root().join(artifact), None).unwrap();
+        let mut model = parse_urdf(&art.model_urdf, artifact, BaseKind::Floating).unwrap();
+        let feet = feet_of(&art, artifact, &mut model).unwrap();
+        let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+        let ids: Vec<_> = frames.iter().map(|f| model.frame_id(f).unwrap()).collect();
+        let w = lip_frequency(&model, &ids);
+        let walking = art.knots.iter().map(|k| k.com[2]).sum::<f64>() / art.knots.len() as f64;
+        let z0 = g / (w * w);
+        assert!((z0 - walking).abs() < 0.02, "{artifact}: z0 {z0} against the walk's {walking}");
+        let d = TaskGains::derive(&model, &ids, &PassiveSettings::default());
+        let w2 = w * w;
+        assert!((d.dcm_kp[0] - 0.9 * w).abs() < 1e-12 && (d.admittance[1] - 2.75 * w2).abs() < 1e-9, "{d:?}");
+        assert!((d.feet_kp - 36.0 * w2).abs() < 1e-9 && (d.feet_kd - 12.0 * w).abs() < 1e-12, "{d:?}");
+        assert!((d.back_kp - 9.0 * w2).abs() < 1e-9 && (d.posture_kd - 6.0 * w).abs() < 1e-12, "{d:?}");
+        let ctl = PassiveController::new(
+            &model,
+            &frames,
+            &description(dir).imu_frame(&model).unwrap(),
+            PassiveSettings::default(),
+        )
+        .unwrap();
+        assert_eq!(ctl.task_gains(), &d);
+        for ((j, &cap), k) in model.actuated().zip(ctl.acceleration_caps()).zip(std::iter::repeat(&art.knots)) {
+            assert!(j.armature > 0.0 && (cap - j.limits.effort / j.armature).abs() < 1e-9, "{}: {cap}", j.name);
+            let peak = k.iter().map(|k| k.a[j.idx].abs()).fold(0.0, f64::max);
+            assert!(cap > 2.0 * peak, "{artifact} {}: bound {cap} against the gait's {peak} rad/s²", j.name);
+        }
+        if dir == "atalante" {
+            let tuned = description(dir).passive_settings(None, &[]).unwrap();
+            let t = TaskGains::derive(&model, &ids, &tuned);
+            let pairs = [
+                (d.dcm_kp[0], t.dcm_kp[0]),
+                (d.admittance[0], t.admittance[0]),
+                (d.feet_kp, t.feet_kp),
+                (d.feet_kd, t.feet_kd),
+                (d.back_kp, t.back_kp),
+                (d.back_kd, t.back_kd),
+                (d.posture_kp, t.posture_kp),
+                (d.posture_kd, t.posture_kd),
+            ];
+            for (derived, hand) in pairs {
+                assert!((derived / hand - 1.0).abs() < 0.015, "derived {derived} against tuned {hand}");
+            }
+            // Given gains win, and one acceleration bound replaces the per-joint ones.
+            let ctl = PassiveController::new(&model, &frames, "back_imu", tuned).unwrap();
+            assert_eq!((ctl.task_gains().feet_kp, ctl.task_gains().dcm_kp), (400.0, [3.0, 3.0]));
+            assert!(ctl.acceleration_caps().iter().all(|&a| a == 200.0));
+        }
+        omegas.push(w);
+    }
+    // Smaller robots fall faster: ω₀ of the small biped over the exoskeleton's is √(z₀ ratio).
+    assert!(omegas[2] > 1.15 * omegas[0] && omegas[3] > 1.1 * omegas[0], "{omegas:?}");
+    // A model whose joint cannot accelerate (no effort) is refused, naming the joint.
+    let (art, mut model) = minibiped();
+    let feet = feet_of(&art, ARTIFACT, &mut model).unwrap();
+    let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
+    let j = model.joints.iter().position(|j| j.name == "left_knee").unwrap();
+    model.joints[j].limits.effort = 0.0;
+    let e = PassiveController::new(&model, &frames, "torso_imu", PassiveSettings::default()).err().unwrap();
+    assert!(e.contains("left_knee") && e.contains("max_joint_acceleration"), "{e}");
 }
 
 #[test]
@@ -335,7 +419,8 @@ fn held_arms_follow_the_posture_task_and_the_com_task_is_met_without_them() {
         q[j] += 0.01;
     }
     let m = Measured { q: &q, v: &r.v.clone(), cop: [r.cop[0] + 0.02, r.cop[1] - 0.01] };
-    let posture = |j: usize| r.a[j] + settings.posture_kp * (r.q[j] - q[j]) + settings.posture_kd * (r.v[j] - m.v[j]);
+    let gains = *PassiveController::new(&model, &frames, "torso_imu", settings.clone()).unwrap().task_gains();
+    let posture = |j: usize| r.a[j] + gains.posture_kp * (r.q[j] - q[j]) + gains.posture_kd * (r.v[j] - m.v[j]);
     let mut worst = [0.0f64; 2];
     for (k, held) in [true, false].into_iter().enumerate() {
         let mut ctl = PassiveController::new(&model, &frames, "torso_imu", settings.clone()).unwrap();
