@@ -245,6 +245,10 @@ fn no_atalante_name_or_number_in_the_optimizer_or_the_runtime() {
         "atalante",
         "5000.0",
         "5e3",
+        // Its task gains (DCM, admittance, feet), now in its robot description.
+        "[3.0, 3.0]",
+        "[30.0, 30.0]",
+        " 400.0",
     ];
     let found: Vec<String> = lines
         .iter()
