@@ -287,6 +287,10 @@ pub struct Manifest {
     pub campaign: String,
     /// FNV-1a 64 of the artifact's bytes, hex.
     pub artifact_fnv64: String,
+    /// FNV-1a 64 of the robot description file's text the campaign names (`robot = FILE`), hex;
+    /// none when it names none (the artifact's own, or derived, which the artifact fixes).
+    #[serde(default)]
+    pub robot_description_fnv64: Option<String>,
     pub controllers: Vec<Job>,
     pub eta_bar: Vec<f64>,
     pub delta_tau: Vec<f64>,
@@ -829,6 +833,8 @@ pub fn run_campaign(
                 "another campaign file"
             } else if old.artifact_fnv64 != manifest.artifact_fnv64 {
                 "another artifact"
+            } else if old.robot_description_fnv64 != manifest.robot_description_fnv64 {
+                "another robot description (its gains)"
             } else {
                 "another shard or plan"
             };
@@ -970,6 +976,10 @@ pub fn run_file(
         name: campaign.name.clone(),
         campaign: campaign.text.clone(),
         artifact_fnv64: format!("{:016x}", fnv64(&bytes)),
+        robot_description_fnv64: campaign
+            .robot_description
+            .as_ref()
+            .map(|d| format!("{:016x}", fnv64(d.text.as_bytes()))),
         controllers: campaign.walk_jobs(),
         eta_bar: campaign.eta_bar.clone(),
         delta_tau: campaign.delta_tau.clone(),
@@ -1011,8 +1021,15 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<Summary, CampaignError> {
     let mut rows: BTreeMap<usize, RunRow> = BTreeMap::new();
     for d in dirs {
         let m = read_manifest(d)?;
-        if m.campaign != manifest.campaign || m.artifact_fnv64 != manifest.artifact_fnv64 || m.runs != manifest.runs {
-            return Err(file_error(d, format!("holds another campaign or artifact than {}", first.display())));
+        if m.campaign != manifest.campaign
+            || m.artifact_fnv64 != manifest.artifact_fnv64
+            || m.robot_description_fnv64 != manifest.robot_description_fnv64
+            || m.runs != manifest.runs
+        {
+            return Err(file_error(
+                d,
+                format!("holds another campaign, artifact or robot description than {}", first.display()),
+            ));
         }
         for r in read_rows(&d.join("runs.jsonl"))? {
             if r.run >= manifest.runs {

@@ -141,26 +141,34 @@ pub const BACK_POSTURE_BANDWIDTH_PER_OMEGA: f64 = 3.0;
 
 /// The natural frequency `ω₀ = √(g / z₀)` of the robot's Linear Inverted Pendulum (2.17), with
 /// `z₀` the height of the CoM above the mean height of the `feet` frames in the model's neutral
-/// configuration (legs straight for the committed robots; at least 0.1 m, as the tick's ω).
-pub fn lip_frequency(model: &Model, feet: &[FrameId]) -> f64 {
+/// configuration (legs straight for the committed robots). An error when there are no feet or
+/// `z₀` is not above 0.1 m (no pendulum to scale the gains by).
+pub fn lip_frequency(model: &Model, feet: &[FrameId]) -> Result<f64, String> {
+    if feet.is_empty() {
+        return Err("no feet frames: the LIP height the task gains are derived from is undefined".into());
+    }
     let mut data = Data::new(model);
     exo_model::forward_kinematics(model, &mut data, &model.neutral());
     let com = center_of_mass(model, &mut data).0[2];
-    let soles = if feet.is_empty() {
-        0.0
-    } else {
-        feet.iter().map(|&f| frame_placement(model, &data, f).trans.0[2]).sum::<f64>() / feet.len() as f64
-    };
-    (exo_model::model::STANDARD_GRAVITY / (com - soles).max(0.1)).sqrt()
+    let soles = feet.iter().map(|&f| frame_placement(model, &data, f).trans.0[2]).sum::<f64>() / feet.len() as f64;
+    let z0 = com - soles;
+    if !(z0.is_finite() && z0 > 0.1) {
+        return Err(format!(
+            "the CoM of model `{}` is {z0} m above its feet frames in the neutral pose: the task gains cannot be \
+             derived from a LIP that low; set dcm_kp, admittance, feet_kp/kd, back_kp/kd and posture_kp/kd",
+            model.name
+        ));
+    }
+    Ok((exo_model::model::STANDARD_GRAVITY / z0).sqrt())
 }
 
 /// The task gains the controller runs with: each one the settings give, else derived from the
 /// LIP frequency ω₀ of the model ([`lip_frequency`], the constants above): `k_p = 0.9 ω₀` (2.18),
 /// `A = 2.75 ω₀²` (2.19), the feet tasks (2.38)–(2.40) at `6 ω₀` and the back (2.43) and
 /// posture (2.45) tasks at `3 ω₀`, critically damped (`K_p = ω_n²`, `K_d = 2 ω_n`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct TaskGains {
-    /// ω₀ [rad/s] the derived gains come from.
+    /// ω₀ [rad/s] the derived gains come from (NaN when every gain is given).
     pub omega0: f64,
     pub dcm_kp: [f64; 2],
     pub admittance: [f64; 2],
@@ -173,11 +181,15 @@ pub struct TaskGains {
 }
 
 impl TaskGains {
-    /// The settings' gains, the missing ones derived from ω₀ of `model` with its `feet`.
-    pub fn derive(model: &Model, feet: &[FrameId], s: &PassiveSettings) -> TaskGains {
-        let w = lip_frequency(model, feet);
+    /// The settings' gains, the missing ones derived from ω₀ of `model` with its `feet`
+    /// ([`lip_frequency`], whose error is returned when a gain must be derived).
+    pub fn derive(model: &Model, feet: &[FrameId], s: &PassiveSettings) -> Result<TaskGains, String> {
+        let given = s.dcm_kp.is_some()
+            && s.admittance.is_some()
+            && [s.feet_kp, s.feet_kd, s.back_kp, s.back_kd, s.posture_kp, s.posture_kd].iter().all(Option::is_some);
+        let w = if given { f64::NAN } else { lip_frequency(model, feet)? };
         let (wf, wb) = (FEET_BANDWIDTH_PER_OMEGA * w, BACK_POSTURE_BANDWIDTH_PER_OMEGA * w);
-        TaskGains {
+        Ok(TaskGains {
             omega0: w,
             dcm_kp: s.dcm_kp.unwrap_or([DCM_KP_PER_OMEGA * w; 2]),
             admittance: s.admittance.unwrap_or([ADMITTANCE_PER_OMEGA2 * w * w; 2]),
@@ -187,24 +199,31 @@ impl TaskGains {
             back_kd: s.back_kd.unwrap_or(2.0 * wb),
             posture_kp: s.posture_kp.unwrap_or(wb * wb),
             posture_kd: s.posture_kd.unwrap_or(2.0 * wb),
-        }
+        })
     }
 }
 
 /// The bound on each actuated joint's target acceleration (2.29) [rad/s²], in actuated order:
 /// `max_joint_acceleration` when the settings give one, else the joint's effort limit over its
-/// drive's reflected inertia `J_j` (the armature; `M_jj(q = 0)` for a joint without one, as in
-/// [`joint_pd_gains`]), the acceleration the drive's whole torque gives its own rotor and so
-/// the most it can give the joint under any load.
+/// drive's reflected inertia (the armature, from the URDF's transmission), the acceleration the
+/// drive's whole torque gives its own rotor and so the most it can give the joint under any
+/// load. A joint without a transmission says nothing of its drive: its bound is then the effort
+/// over the inertia, about its axis, of the one link it carries, the lightest load it ever moves
+/// (generous; not the whole subtree's `M_jj`, which a stance joint's acceleration can exceed, the
+/// ground pushing). A joint without an effort limit gets an infinite bound, which
+/// [`PassiveController::new`] refuses.
 pub fn joint_acceleration_caps(model: &Model, s: &PassiveSettings) -> Vec<f64> {
-    let mut data = Data::new(model);
-    let m = exo_model::crba(model, &mut data, &vec![0.0; model.nq()]);
     model
         .actuated()
         .map(|j| {
             s.max_joint_acceleration.unwrap_or_else(|| {
-                let id = if j.armature > 0.0 { j.armature } else { m[(j.idx, j.idx)] };
-                j.limits.effort / id
+                let inertia = if j.armature > 0.0 {
+                    j.armature
+                } else {
+                    let axis = j.motion_subspace();
+                    axis.dot(&j.inertia.mul_motion(&axis))
+                };
+                j.limits.effort / inertia
             })
         })
         .collect()
@@ -531,13 +550,13 @@ impl PassiveController {
         };
         let nu = actuated.len();
         let (kp, kd) = joint_pd_gains(model, &settings);
-        let gains = TaskGains::derive(model, &feet, &settings);
+        let gains = TaskGains::derive(model, &feet, &settings)?;
         let acceleration_caps = joint_acceleration_caps(model, &settings);
         for (j, &a) in model.actuated().zip(&acceleration_caps) {
-            if a.is_nan() || a <= 0.0 {
+            if !(a.is_finite() && a > 0.0) {
                 return Err(format!(
-                    "joint `{}`: its effort limit {} over its reflected inertia gives no acceleration bound \
-                     ({a} rad/s²); set max_joint_acceleration",
+                    "joint `{}`: its effort limit {} over its drive's inertia gives no finite acceleration bound \
+                     ({a}); set max_joint_acceleration",
                     j.name, j.limits.effort
                 ));
             }

@@ -497,7 +497,9 @@ pub fn play(
             if k.a[j.idx].abs() > a_max {
                 let source = match passive.settings().max_joint_acceleration {
                     Some(_) => "max_joint_acceleration".to_owned(),
-                    None => format!("acceleration bound (effort {} N·m over its drive's inertia)", j.limits.effort),
+                    None => {
+                        format!("acceleration bound (its effort limit {} over its drive's inertia)", j.limits.effort)
+                    }
                 };
                 return Err(setup(format!(
                     "{origin}: the gait's acceleration of `{}` reaches {:.1} rad/s² at t = {:.3} s, above the \
@@ -514,9 +516,10 @@ pub fn play(
     passive.hold_by_posture(&groups.arms).map_err(|e| setup(format!("controller: {e}")))?;
     let dt = passive.settings().dt;
     // For the log's metadata: the gains the walk runs with, given or derived (`TaskGains::derive`).
+    let json = |v: serde_json::Result<String>| v.unwrap_or_else(|e| format!("unserializable: {e}"));
     let gains_metadata = [
-        ("task_gains".to_owned(), format!("{:?}", passive.task_gains())),
-        ("joint_acceleration_bounds".to_owned(), format!("{:?}", passive.acceleration_caps())),
+        ("task_gains".to_owned(), json(serde_json::to_string(passive.task_gains()))),
+        ("joint_acceleration_bounds".to_owned(), json(serde_json::to_string(passive.acceleration_caps()))),
     ];
     let mut ctl = match settings.kind {
         ControllerKind::Passive => Controller::Passive(Box::new(passive)),

@@ -167,6 +167,9 @@ pub struct RobotDescription {
     /// Where it was read from, for messages (empty: derived).
     #[serde(skip)]
     pub origin: String,
+    /// The text it was parsed from (empty: derived), which a campaign's manifest identifies it by.
+    #[serde(skip)]
+    pub text: String,
 }
 
 impl RobotDescription {
@@ -205,6 +208,7 @@ impl RobotDescription {
         let mut d: RobotDescription =
             toml::from_str(text).map_err(|e| format!("{origin}: {}", e.to_string().trim_end()))?;
         d.origin = origin.to_string();
+        d.text = text.to_string();
         // The plant's values are checked as the plant will read them.
         let mut plant = PlantSettings::new(vec![]);
         d.apply_plant(&mut plant);

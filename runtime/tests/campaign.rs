@@ -125,6 +125,7 @@ fn fake_manifest(runs: usize) -> (Manifest, Vec<Run>) {
         name: "fake".into(),
         campaign: "fake".into(),
         artifact_fnv64: "0".into(),
+        robot_description_fnv64: None,
         controllers: vec![Job::Tr],
         eta_bar: vec![0.5],
         delta_tau: vec![0.3],
@@ -183,6 +184,10 @@ fn a_run_that_panics_or_errors_is_recorded_and_the_campaign_goes_on() {
     let resume = RunSettings { resume: true, ..settings.clone() };
     let e = run_campaign(&dir, &other, &plan, &resume, &runner, &quiet, None).unwrap_err().to_string();
     assert!(e.contains("another campaign file"), "{e}");
+    // Nor with another robot description (the same campaign file, its gains file edited).
+    let other = Manifest { robot_description_fnv64: Some("1".into()), ..manifest.clone() };
+    let e = run_campaign(&dir, &other, &plan, &resume, &runner, &quiet, None).unwrap_err().to_string();
+    assert!(e.contains("another robot description"), "{e}");
     // Resuming a complete directory runs nothing and gives the same summary.
     let count = std::sync::atomic::AtomicUsize::new(0);
     let counting = |r: &Run| {

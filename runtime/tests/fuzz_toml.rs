@@ -226,7 +226,21 @@ fn fuzz_passive_gains() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("gains.toml");
     let origin = path.display().to_string();
-    let all = PassiveSettings { pd_kp: Some(3000.0), pd_kd: Some(30.0), ..PassiveSettings::default() };
+    // Every optional field set, so that the seed holds every key (`None` fields are not written).
+    let all = PassiveSettings {
+        pd_kp: Some(3000.0),
+        pd_kd: Some(30.0),
+        dcm_kp: Some([2.5, 2.0]),
+        admittance: Some([25.0, 35.0]),
+        feet_kp: Some(350.0),
+        feet_kd: Some(35.0),
+        back_kp: Some(90.0),
+        back_kd: Some(18.0),
+        posture_kp: Some(80.0),
+        posture_kd: Some(16.0),
+        max_joint_acceleration: Some(150.0),
+        ..PassiveSettings::default()
+    };
     let seeds = vec![toml::to_string(&all).unwrap().into_bytes(), b"dcm_kp = [2.0, 2.5]\n".to_vec()];
     let check = |b: &[u8]| -> Result<Outcome, String> {
         std::fs::write(&path, b).map_err(|e| e.to_string())?;

@@ -119,11 +119,11 @@ fn task_gains_and_acceleration_bounds_are_derived_from_the_model() {
         let feet = feet_of(&art, artifact, &mut model).unwrap();
         let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
         let ids: Vec<_> = frames.iter().map(|f| model.frame_id(f).unwrap()).collect();
-        let w = lip_frequency(&model, &ids);
+        let w = lip_frequency(&model, &ids).unwrap();
         let walking = art.knots.iter().map(|k| k.com[2]).sum::<f64>() / art.knots.len() as f64;
         let z0 = g / (w * w);
         assert!((z0 - walking).abs() < 0.02, "{artifact}: z0 {z0} against the walk's {walking}");
-        let d = TaskGains::derive(&model, &ids, &PassiveSettings::default());
+        let d = TaskGains::derive(&model, &ids, &PassiveSettings::default()).unwrap();
         let w2 = w * w;
         assert!((d.dcm_kp[0] - 0.9 * w).abs() < 1e-12 && (d.admittance[1] - 2.75 * w2).abs() < 1e-9, "{d:?}");
         assert!((d.feet_kp - 36.0 * w2).abs() < 1e-9 && (d.feet_kd - 12.0 * w).abs() < 1e-12, "{d:?}");
@@ -143,7 +143,7 @@ fn task_gains_and_acceleration_bounds_are_derived_from_the_model() {
         }
         if dir == "atalante" {
             let tuned = description(dir).passive_settings(None, &[]).unwrap();
-            let t = TaskGains::derive(&model, &ids, &tuned);
+            let t = TaskGains::derive(&model, &ids, &tuned).unwrap();
             let pairs = [
                 (d.dcm_kp[0], t.dcm_kp[0]),
                 (d.admittance[0], t.admittance[0]),
@@ -166,14 +166,50 @@ fn task_gains_and_acceleration_bounds_are_derived_from_the_model() {
     }
     // Smaller robots fall faster: ω₀ of the small biped over the exoskeleton's is √(z₀ ratio).
     assert!(omegas[2] > 1.15 * omegas[0] && omegas[3] > 1.1 * omegas[0], "{omegas:?}");
-    // A model whose joint cannot accelerate (no effort) is refused, naming the joint.
+    // Every task gain and the acceleration bound are derived unless given.
+    let d = PassiveSettings::default();
+    assert!(d.dcm_kp.is_none() && d.admittance.is_none() && d.max_joint_acceleration.is_none(), "{d:?}");
+    let pds = [d.feet_kp, d.feet_kd, d.back_kp, d.back_kd, d.posture_kp, d.posture_kd];
+    assert!(pds.iter().all(Option::is_none), "{d:?}");
+    // Without a transmission (no drive inertia), a joint's bound is its effort over the inertia of
+    // its own link about its axis (the knee: the shank alone, not the shank and foot of M_jj).
     let (art, mut model) = minibiped();
     let feet = feet_of(&art, ARTIFACT, &mut model).unwrap();
     let frames: Vec<&str> = feet.iter().map(|f| f.frame.as_str()).collect();
-    let j = model.joints.iter().position(|j| j.name == "left_knee").unwrap();
-    model.joints[j].limits.effort = 0.0;
-    let e = PassiveController::new(&model, &frames, "torso_imu", PassiveSettings::default()).err().unwrap();
+    let knee = model.joints.iter().position(|j| j.name == "left_knee").unwrap();
+    let mut bare = model.clone();
+    bare.joints.iter_mut().for_each(|j| j.armature = 0.0);
+    let caps = exo_run::passive_controller::joint_acceleration_caps(&bare, &d);
+    let k = bare.actuated().position(|j| j.name == "left_knee").unwrap();
+    let j = &bare.joints[knee];
+    // The shank's moment about the knee axis, aᵀ I_o a with I_o its rotational inertia about the
+    // joint origin (the code takes it through the spatial inertia's product with the subspace).
+    let axis = j.motion_subspace().ang.0;
+    let rot = j.inertia.i_o.0;
+    let mut i_axis = 0.0;
+    for r in 0..3 {
+        for s in 0..3 {
+            i_axis += axis[r] * rot[r][s] * axis[s];
+        }
+    }
+    assert!(
+        (caps[k] - j.limits.effort / i_axis).abs() < 1e-9 * caps[k],
+        "{} against {}",
+        caps[k],
+        j.limits.effort / i_axis
+    );
+    let mut data = Data::new(&bare);
+    let mjj = exo_model::crba(&bare, &mut data, &vec![0.0; bare.nq()])[(j.idx, j.idx)];
+    assert!(i_axis < mjj && caps.iter().all(|c| c.is_finite() && *c > 0.0), "{i_axis} {mjj} {caps:?}");
+    // A joint without an effort limit (the URDF's missing or zero effort) has no finite bound:
+    // refused, naming the joint, unless one bound is given.
+    model.joints[knee].limits.effort = f64::INFINITY;
+    let e = PassiveController::new(&model, &frames, "torso_imu", d.clone()).err().unwrap();
     assert!(e.contains("left_knee") && e.contains("max_joint_acceleration"), "{e}");
+    let one = PassiveSettings { max_joint_acceleration: Some(100.0), ..d.clone() };
+    assert!(PassiveController::new(&model, &frames, "torso_imu", one).is_ok());
+    // No feet: no LIP height to derive the task gains from.
+    assert!(lip_frequency(&model, &[]).unwrap_err().contains("feet"));
 }
 
 #[test]
@@ -245,10 +281,10 @@ fn no_atalante_name_or_number_in_the_optimizer_or_the_runtime() {
         "atalante",
         "5000.0",
         "5e3",
-        // Its task gains (DCM, admittance, feet), now in its robot description.
+        // Its task gains (DCM, admittance), now in its robot description (the defaults are all
+        // derived: `task_gains_and_acceleration_bounds_are_derived_from_the_model`).
         "[3.0, 3.0]",
         "[30.0, 30.0]",
-        " 400.0",
     ];
     let found: Vec<String> = lines
         .iter()
