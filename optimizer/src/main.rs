@@ -340,7 +340,34 @@ fn bench(
     Ok(())
 }
 
+/// Keeps the memory Ipopt and MUMPS free for the next iteration instead of returning it to the
+/// system. MUMPS allocates its factorization workspace (tens of MB on the committed gaits) at
+/// every iteration; glibc serves blocks that large with fresh `mmap` pages by default, which the
+/// kernel faults in and zeroes again each time: 269 000 page faults in a flat-foot solve, against
+/// 13 000 with these settings, and 7 % less time in Ipopt per iteration (docs/ipopt.md, "Memory").
+/// Process-wide, so set here, in the binary, and not by the library.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        use std::ffi::c_int;
+        unsafe extern "C" {
+            fn mallopt(param: c_int, value: c_int) -> c_int;
+        }
+        // glibc's malloc.h: M_TRIM_THRESHOLD and M_MMAP_MAX. No block is served by `mmap` (MUMPS's
+        // are larger than the 32 MiB glibc accepts as an mmap threshold), and the heap's freed
+        // top is kept.
+        const M_TRIM_THRESHOLD: c_int = -1;
+        const M_MMAP_MAX: c_int = -4;
+        // SAFETY: mallopt only changes the allocator's parameters; called before any thread.
+        unsafe {
+            mallopt(M_MMAP_MAX, 0);
+            mallopt(M_TRIM_THRESHOLD, c_int::MAX);
+        }
+    }
+}
+
 fn main() -> ExitCode {
+    keep_freed_memory();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
