@@ -315,7 +315,7 @@ fn expect_err(bytes: &[u8]) -> ArtifactError {
 fn another_version_is_rejected() {
     let good = small().to_bytes().unwrap();
     // 1.0 (without embedded sources) was never released and is not read.
-    assert_eq!((FORMAT_MAJOR, FORMAT_OLDEST_MINOR, FORMAT_MINOR), (1, 1, 1));
+    assert_eq!((FORMAT_MAJOR, FORMAT_OLDEST_MINOR, FORMAT_MINOR), (1, 1, 2));
     for (major, minor) in [(FORMAT_MAJOR + 1, 0), (0, 0), (FORMAT_MAJOR, 0), (FORMAT_MAJOR, FORMAT_MINOR + 1)] {
         let mut bytes = good.clone();
         bytes[8..10].copy_from_slice(&major.to_le_bytes());
@@ -328,7 +328,7 @@ fn another_version_is_rejected() {
                 assert_eq!(supported, (FORMAT_MAJOR, FORMAT_MINOR));
                 let message = ArtifactError::UnsupportedVersion { path, found, supported }.to_string();
                 assert!(message.contains(&format!("{major}.{minor} is not supported")), "{message}");
-                assert!(message.contains("reads versions 1.1 to 1.1"), "{message}");
+                assert!(message.contains("reads versions 1.1 to 1.2"), "{message}");
             }
             e => panic!("{major}.{minor}: unexpected {e}"),
         }
@@ -505,6 +505,66 @@ fn absurd_counts_are_malformed_without_allocating() {
     assert!(matches!(expect_err(&bytes), ArtifactError::Malformed { .. }));
 }
 
+/// The multipliers' section (1.2) is the payload's end: its flag, then the two counted vectors.
+fn offsets_of_duals(a: &Artifact) -> (usize, usize) {
+    let bytes = a.to_bytes().unwrap();
+    let d = a.duals.as_ref().unwrap();
+    let end = bytes.len() - 32;
+    let bounds_at = end - 8 * d.bounds.len() - 4;
+    (bounds_at - 8 * d.constraints.len() - 4, bounds_at)
+}
+
+#[test]
+fn the_multipliers_are_the_payloads_end_and_round_trip() {
+    let a = small();
+    let d = a.duals.clone().expect("the synthetic artifact carries multipliers");
+    let bytes = a.to_bytes().unwrap();
+    let (constraints_at, bounds_at) = offsets_of_duals(&a);
+    assert_eq!(bytes[constraints_at - 1], 1, "the flag");
+    assert_eq!(
+        u32::from_le_bytes(bytes[constraints_at..constraints_at + 4].try_into().unwrap()) as usize,
+        d.constraints.len()
+    );
+    assert_eq!(u32::from_le_bytes(bytes[bounds_at..bounds_at + 4].try_into().unwrap()) as usize, d.bounds.len());
+    assert_eq!(Artifact::from_bytes(&bytes, "t").unwrap().duals, Some(d));
+    // Absurd counts are malformed before any allocation.
+    for at in [constraints_at, bounds_at] {
+        for value in [u32::MAX, 1 << 30, 100_000] {
+            let mut b = bytes.clone();
+            b[at..at + 4].copy_from_slice(&value.to_le_bytes());
+            format::reseal(&mut b);
+            assert!(matches!(expect_err(&b), ArtifactError::Malformed { .. }), "offset {at} = {value}");
+        }
+    }
+    // Without multipliers: the flag alone.
+    let none = Artifact { duals: None, ..a.clone() };
+    let b = none.to_bytes().unwrap();
+    assert_eq!((b.len(), b[b.len() - 33]), (constraints_at + 32, 0));
+    assert_eq!(Artifact::from_bytes(&b, "t").unwrap().duals, None);
+}
+
+#[test]
+fn a_1_1_artifact_is_read_without_multipliers() {
+    // A 1.1 file is a 1.2 file without multipliers and without their flag byte.
+    let a = Artifact { duals: None, ..small() };
+    let mut bytes = a.to_bytes().unwrap();
+    let flag = bytes.len() - 33;
+    bytes.remove(flag);
+    bytes[10..12].copy_from_slice(&1u16.to_le_bytes());
+    let payload = u64::from_le_bytes(bytes[12..20].try_into().unwrap()) - 1;
+    bytes[12..20].copy_from_slice(&payload.to_le_bytes());
+    format::reseal(&mut bytes);
+    let read = Artifact::from_bytes(&bytes, "old.exotraj").unwrap();
+    assert_eq!(read.header.format_version, (1, 1));
+    assert_eq!(Artifact { header: a.header.clone(), ..read }, a);
+    // A 1.1 file with the bytes of a flag after its knots has unread bytes.
+    let mut longer = a.to_bytes().unwrap();
+    longer[10..12].copy_from_slice(&1u16.to_le_bytes());
+    format::reseal(&mut longer);
+    let err = expect_err(&longer);
+    assert!(err.to_string().contains("unread bytes"), "{err}");
+}
+
 #[test]
 fn validation_rejects_inconsistent_artifacts() {
     let good = hs();
@@ -522,6 +582,8 @@ fn validation_rejects_inconsistent_artifacts() {
         ("non-finite value", |a| a.knots[4].v[1] = f64::NAN),
         ("non-finite com", |a| a.knots[4].dcm[1] = f64::INFINITY),
         ("non-finite objective", |a| a.header.objective = f64::NAN),
+        ("non-finite constraint multiplier", |a| a.duals.as_mut().unwrap().constraints[1] = f64::NAN),
+        ("non-finite bound multiplier", |a| a.duals.as_mut().unwrap().bounds[0] = f64::NEG_INFINITY),
         ("gap between domains", |a| a.domains[1].t_start += 0.01),
         ("domain not at 0", |a| a.domains[0].t_start = 0.1),
         ("mirror not a permutation", |a| a.domains.last_mut().unwrap().mirror.as_mut().unwrap().perm[0] = 1),

@@ -66,6 +66,8 @@ struct Layout_ {
     floats: Vec<usize>,
     /// Starts of the fields: where a truncation cuts.
     boundaries: Vec<usize>,
+    /// The knot count, with the smallest size of one knot.
+    knot_count: (usize, usize),
 }
 
 fn layout(b: &[u8]) -> Layout_ {
@@ -150,6 +152,7 @@ fn layout(b: &[u8]) -> Layout_ {
         }
     }
     let fixed = 8 + 2 + 1 + 8 * (nq + 2 * nv + nu) + 8 * 13;
+    l.knot_count = (p, fixed);
     let nk = count!(fixed);
     for _ in 0..nk {
         l.boundaries.push(p);
@@ -157,6 +160,18 @@ fn layout(b: &[u8]) -> Layout_ {
         let d = u16::from_le_bytes([b[p + 8], b[p + 9]]) as usize;
         l.flags.push(p + 10);
         p += fixed + 48 * contacts[d];
+    }
+    // Version 1.2: the multipliers' flag, then two counted f64 vectors.
+    if u16::from_le_bytes([b[10], b[11]]) >= 2 {
+        let duals = b[p] == 1;
+        flag!();
+        if duals {
+            for _ in 0..2 {
+                let n = count!(8);
+                float!(n.min(8));
+                p += 8 * n.saturating_sub(8);
+            }
+        }
     }
     assert_eq!(p + CHECKSUM_LEN, b.len(), "the layout walk ends at the checksum");
     l
@@ -275,8 +290,17 @@ fn check(input: &[u8], origin: &str) -> Result<Outcome, String> {
     match result {
         Ok(a) => {
             let again = a.to_bytes().map_err(|e| format!("an accepted artifact does not re-encode: {e}"))?;
-            if again != input {
-                return Err("an accepted artifact re-encodes to other bytes".into());
+            // A file of this version re-encodes byte for byte; an older one (1.1) re-encodes as
+            // this version, which reads back as the same artifact.
+            if a.header.format_version == exo_model::artifact::FORMAT_VERSION {
+                if again != input {
+                    return Err("an accepted artifact re-encodes to other bytes".into());
+                }
+            } else {
+                let back = Artifact::from_bytes(&again, origin).map_err(|e| format!("a re-encoded artifact: {e}"))?;
+                if (Artifact { header: a.header.clone(), ..back }) != a {
+                    return Err("an accepted older artifact re-encodes to another artifact".into());
+                }
             }
             let t_end = a.duration();
             for t in [0.0, 0.37 * t_end, t_end, -1.0, f64::NAN, f64::INFINITY] {
@@ -365,7 +389,12 @@ fn huge_counts_are_refused_before_allocating() {
         model_urdf: String::new(),
         problem_toml: String::new(),
     };
-    let seed = synthetic(&tiny).to_bytes().unwrap();
+    let mut tiny = synthetic(&tiny);
+    if let Some(d) = tiny.duals.as_mut() {
+        d.constraints.truncate(1);
+        d.bounds.truncate(1);
+    }
+    let seed = tiny.to_bytes().unwrap();
     assert!(seed.len() < 1024, "{} bytes", seed.len());
     let l = layout(&seed);
     let body = &seed[..seed.len() - CHECKSUM_LEN];
@@ -381,7 +410,7 @@ fn huge_counts_are_refused_before_allocating() {
         cases.push((format!("count at byte {at} = u32::MAX"), seal(b)));
     }
     // The knot count: 2^32 − 1 knots of at least `fixed` bytes, in a file padded to 1 KB.
-    let &(knots_at, fixed) = l.counts.last().unwrap();
+    let (knots_at, fixed) = l.knot_count;
     let mut b = body[..knots_at + 4].to_vec();
     b[knots_at..knots_at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
     b.resize(1024 - CHECKSUM_LEN, 0);

@@ -20,7 +20,10 @@ pub struct NlpSize {
 
 /// The outcome of a solve.
 pub struct Generated {
+    /// Ipopt's solution; `x` in physical units, the multipliers as Ipopt's (scaled variables).
     pub solution: Solution,
+    /// The multipliers in physical units ([`Transcription::duals_to_physical`]), for the artifact.
+    pub duals: exo_model::artifact::Duals,
     pub size: NlpSize,
     pub wall_time_s: f64,
     /// Largest violation per constraint family at the solution.
@@ -105,14 +108,49 @@ pub fn solve<'p>(
     // (`warm_start_retargeted`), which is near but not at the new optimum, μ₀ = 1e-2 (measured,
     // docs/gait-generation.md, "Another patient"). Options given in the problem file win. A
     // resampled warm start (another gait) starts with the problem's settings.
-    let near = match warm_start.map(|art| WarmStart::of(problem, &nlp.layout, art)) {
+    //
+    // With the artifact's multipliers (format 1.2, the same rows and variables), Ipopt starts from
+    // them too (`warm_start_init_point`, its pushes off the bounds as small as the primal ones):
+    // μ₀ = 1e-5 for the same model, 1e-3 for another patient. Measured on the flat-foot problem
+    // (docs/gait-generation.md, "Warm starts"): from its own gait 12 → 5 iterations, with the
+    // step 0.15 → 0.20 m 24 → 11, the short and tall patients 32 → 24 and 26 → 20.
+    let kind = warm_start.map(|art| WarmStart::of(problem, &nlp.layout, art));
+    if let (Some(art), Some(WarmStart::SameGait | WarmStart::OtherPatient)) = (warm_start, kind) {
+        match &art.duals {
+            Some(d) if d.constraints.len() == nlp.rows.len() && d.bounds.len() == nlp.layout.n => {
+                nlp.duals0 = Some(d.clone());
+            }
+            Some(d) if !quiet => eprintln!(
+                "exo-opt: the warm start's multipliers are for {} rows and {} variables, this problem has {} and {}: \
+                 Ipopt estimates them",
+                d.constraints.len(),
+                d.bounds.len(),
+                nlp.rows.len(),
+                nlp.layout.n
+            ),
+            _ => {}
+        }
+    }
+    let duals = nlp.duals0.is_some();
+    let near = match kind {
         Some(WarmStart::SameGait) => Some((1e-5, 1e-6)),
-        Some(WarmStart::OtherPatient) => Some((1e-2, 1e-5)),
+        Some(WarmStart::OtherPatient) => Some((if duals { 1e-3 } else { 1e-2 }, 1e-5)),
         Some(WarmStart::OtherGait) | None => None,
     };
     if let Some((mu, push)) = near {
-        for (name, value) in [("mu_init", mu), ("bound_push", push), ("bound_frac", push)] {
-            settings.options.entry(name.to_owned()).or_insert(crate::ipopt::OptionValue::Num(value));
+        let mut options: Vec<(String, f64)> =
+            [("mu_init", mu), ("bound_push", push), ("bound_frac", push)].map(|(o, v)| (o.to_owned(), v)).into();
+        if duals {
+            settings
+                .options
+                .entry("warm_start_init_point".to_owned())
+                .or_insert(crate::ipopt::OptionValue::Str("yes".to_owned()));
+            for o in ["bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac", "mult_bound_push"] {
+                options.push((format!("warm_start_{o}"), push));
+            }
+        }
+        for (name, value) in options {
+            settings.options.entry(name).or_insert(crate::ipopt::OptionValue::Num(value));
         }
     }
     let mut solver = Solver::new(settings);
@@ -122,10 +160,11 @@ pub fn solve<'p>(
     let solution = solver.solve(&mut nlp)?;
     let mut solution = solution;
     solution.x = nlp.to_physical(&solution.x);
+    let duals = nlp.duals_to_physical(&solution.lambda, &solution.z_l, &solution.z_u);
     let violations: Vec<(Family, f64)> = nlp.violations(&solution.x).into_iter().map(|(f, v, _)| (f, v)).collect();
     let max_violation = violations.iter().map(|v| v.1).fold(nlp.bound_violation(&solution.x), f64::max);
     let wall_time_s = start.elapsed().as_secs_f64();
-    Ok((Generated { solution, size, wall_time_s, violations, max_violation }, nlp))
+    Ok((Generated { solution, duals, size, wall_time_s, violations, max_violation }, nlp))
 }
 
 /// Convex hull (counter-clockwise) of points in the plane (monotone chain).
@@ -286,6 +325,7 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
             .collect(),
         actuated: model.actuated().map(|j| j.idx).collect(),
         contact_frames: pb.feet.iter().map(|f| model.frames[f.frame].name.clone()).collect(),
+        duals: Some(&g.duals).filter(|d| d.constraints.iter().chain(&d.bounds).all(|x| x.is_finite())).cloned(),
     }
 }
 

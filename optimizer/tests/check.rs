@@ -152,6 +152,7 @@ fn standing(toml: &str, urdf: &str, q: &[f64], adjust: &dyn Fn(&mut [[f64; 6]]))
         joint_names,
         actuated: model.actuated().map(|j| j.idx).collect(),
         contact_frames: frames,
+        duals: None,
     }
 }
 

@@ -7,7 +7,7 @@
 //!
 //! The payload starts with the header fields, then the embedded problem
 //! description (TOML) and model URDF texts (version 1.1), the model layout,
-//! the domains and the knots.
+//! the domains, the knots and (version 1.2) the solver's multipliers.
 //!
 //! The decoder never panics: it reads through a bounds-checked cursor,
 //! checks every count against a cap and against the bytes that remain before
@@ -17,8 +17,8 @@ use sha2::{Digest, Sha256};
 
 use super::limits::*;
 use super::{
-    Artifact, ArtifactError, Contact, ContactKind, Domain, FORMAT_MAJOR, FORMAT_MINOR, FORMAT_OLDEST_MINOR, Header,
-    Knot, MAGIC, MirrorSpec, Transcription,
+    Artifact, ArtifactError, Contact, ContactKind, Domain, Duals, FORMAT_MAJOR, FORMAT_MINOR, FORMAT_OLDEST_MINOR,
+    Header, Knot, MAGIC, MirrorSpec, Transcription,
 };
 
 /// Bytes before the payload: magic, major, minor, payload length.
@@ -165,6 +165,16 @@ pub fn encode(a: &Artifact) -> Vec<u8> {
         w.f64s(&k.com_acc);
         w.f64s(&k.cop);
         w.f64s(&k.dcm);
+    }
+    match &a.duals {
+        None => w.u8(0),
+        Some(d) => {
+            w.u8(1);
+            for v in [&d.constraints, &d.bounds] {
+                w.len(v.len());
+                w.f64s(v);
+            }
+        }
     }
 
     let mut bytes = w.0;
@@ -444,7 +454,16 @@ fn decode_payload(r: &mut Reader, version: (u16, u16)) -> Result<Artifact, Artif
         let dcm = r.f64_array("knot DCM")?;
         knots.push(Knot { t, domain, is_midpoint, q, v, a, tau, wrenches, com, com_vel, com_acc, cop, dcm });
     }
-    Ok(Artifact { header, problem_toml, model_urdf, domains, knots, joint_names, actuated, contact_frames })
+    let duals = if version.1 >= 2 && r.bool("multipliers flag")? {
+        let n = r.count(MAX_DUALS, 8, "constraint multipliers")?;
+        let constraints = r.f64_vec(n, "constraint multiplier")?;
+        let n = r.count(MAX_DUALS, 8, "bound multipliers")?;
+        let bounds = r.f64_vec(n, "bound multiplier")?;
+        Some(Duals { constraints, bounds })
+    } else {
+        None
+    };
+    Ok(Artifact { header, problem_toml, model_urdf, domains, knots, joint_names, actuated, contact_frames, duals })
 }
 
 /// Recomputes the trailing checksum of an encoded artifact in place (for

@@ -35,8 +35,8 @@ pub use interpolation::Sample;
 /// every other major version.
 pub const FORMAT_MAJOR: u16 = 1;
 /// Minor version this crate writes; it reads minors [`FORMAT_OLDEST_MINOR`]
-/// to this one.
-pub const FORMAT_MINOR: u16 = 1;
+/// to this one. 1.2 added the solver's multipliers ([`Duals`]) after the knots.
+pub const FORMAT_MINOR: u16 = 2;
 /// Oldest minor version this crate reads. Version 1.0 (no embedded sources)
 /// was never released and is not read.
 pub const FORMAT_OLDEST_MINOR: u16 = 1;
@@ -256,6 +256,22 @@ pub struct Artifact {
     pub actuated: Vec<usize>,
     /// The frames contacts refer to.
     pub contact_frames: Vec<String>,
+    /// The solver's multipliers at the solution (since 1.2; `None` in a 1.1 file or when the
+    /// writer had none), so that a warm start from this artifact can start from them too.
+    pub duals: Option<Duals>,
+}
+
+/// The multipliers of the nonlinear program at its solution, in its own order of rows and
+/// variables (those of the transcription that solved it, `exo_opt::transcription`), in the
+/// units of the artifact's physical variables: with `∇f + Jᵀλ − z_l + z_u = 0` (Ipopt's
+/// convention), `constraints` is λ and `bounds` is `z_l − z_u`, one per variable (a variable's
+/// two bounds are not active at once at a solution; a variable fixed by equal bounds is a
+/// parameter to Ipopt 3.11, which gives it none: 0). They mean something only to a problem with
+/// the same rows and variables; a reader that cannot tell ignores them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Duals {
+    pub constraints: Vec<f64>,
+    pub bounds: Vec<f64>,
 }
 
 /// Caps on sizes: a reader rejects larger values before allocating.
@@ -274,6 +290,8 @@ pub mod limits {
     pub const MAX_DOMAINS: usize = 1 << 16;
     /// Knots.
     pub const MAX_KNOTS: usize = 1 << 24;
+    /// Entries of each vector of [`super::Duals`].
+    pub const MAX_DUALS: usize = 1 << 26;
 }
 
 /// Tolerance on times that are derived from one another (domain starts and
@@ -430,7 +448,8 @@ impl Artifact {
             }
         }
         self.check_domains()?;
-        self.check_knots()
+        self.check_knots()?;
+        self.check_duals()
     }
 
     fn check_domains(&self) -> Result<(), String> {
@@ -498,6 +517,19 @@ impl Artifact {
         }
         if let Some(&i) = self.actuated.iter().find(|&&i| self.actuated.binary_search(&m.perm[i]).is_err()) {
             return Err(format!("maps actuated coordinate {i} onto unactuated coordinate {}", m.perm[i]));
+        }
+        Ok(())
+    }
+
+    fn check_duals(&self) -> Result<(), String> {
+        let Some(d) = &self.duals else { return Ok(()) };
+        for (what, v) in [("constraint multipliers", &d.constraints), ("bound multipliers", &d.bounds)] {
+            if v.len() > limits::MAX_DUALS {
+                return Err(format!("{} {what}, more than {}", v.len(), limits::MAX_DUALS));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(format!("{what}: entry {i} is not finite ({})", v[i]));
+            }
         }
         Ok(())
     }

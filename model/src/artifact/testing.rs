@@ -3,7 +3,8 @@
 //! so that interpolation can be checked exactly.
 
 use super::{
-    Artifact, Contact, ContactKind, Domain, FORMAT_VERSION, Header, Knot, MirrorSpec, Transcription, content_hash,
+    Artifact, Contact, ContactKind, Domain, Duals, FORMAT_VERSION, Header, Knot, MirrorSpec, Transcription,
+    content_hash,
 };
 
 /// The recipe of [`synthetic`].
@@ -194,6 +195,8 @@ pub fn synthetic(spec: &SyntheticSpec) -> Artifact {
         joint_names: (0..n).map(|i| format!("joint_{i}")).collect(),
         actuated,
         contact_frames: vec!["left_sole".into(), "right_sole".into()],
+        // A few multipliers, so that the readers' fuzzers reach the 1.2 section.
+        duals: Some(Duals { constraints: vec![0.5, -1.25, 2.0], bounds: vec![0.0, 1e-3, -4.0, 0.25] }),
     }
 }
 

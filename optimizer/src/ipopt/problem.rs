@@ -89,6 +89,13 @@ pub trait NlpProblem {
     /// Fills the starting point (length `n`).
     fn initial_point(&self, x: &mut [f64]);
 
+    /// Fills starting multipliers (constraints, lower and upper variable bounds; the sign convention
+    /// of [`super::Solution`]) and returns `true`, or returns `false` (the default) when the problem
+    /// has none. Ipopt reads them only with `warm_start_init_point = "yes"`.
+    fn initial_multipliers(&self, _lambda: &mut [f64], _z_l: &mut [f64], _z_u: &mut [f64]) -> bool {
+        false
+    }
+
     /// Called once with each new iterate before the evaluations at it (Ipopt's `new_x`), e.g. to compute
     /// quantities shared by several callbacks. The default does nothing.
     fn new_point(&mut self, _x: &[f64]) -> EvalResult {

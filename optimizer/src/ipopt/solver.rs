@@ -311,6 +311,16 @@ impl<'a> Solver<'a> {
             last_eval_error: None,
         };
         let (mut g, mut lambda, mut z_l, mut z_u) = (vec![0.0; m], vec![0.0; m], vec![0.0; n], vec![0.0; n]);
+        if ctx.problem.initial_multipliers(&mut lambda, &mut z_l, &mut z_u) {
+            for (what, v) in [("lambda", &lambda), ("z_l", &z_l), ("z_u", &z_u)] {
+                if let Some(i) = v.iter().position(|v| !v.is_finite()) {
+                    return Err(IpoptError::InvalidProblem(format!(
+                        "initial multiplier {what}[{i}] = {} is not finite",
+                        v[i]
+                    )));
+                }
+            }
+        }
         let mut objective = f64::NAN;
         let start = Instant::now();
         ctx.start = start;

@@ -19,6 +19,7 @@
 
 use num_dual::Dual64;
 
+use exo_model::artifact::Duals;
 use exo_model::spatial::{Force, Vec3};
 use exo_model::{
     AnalyticalRneaDerivatives, Data, ExternalWrench, ReferenceFrame, forward_kinematics_acceleration,
@@ -132,6 +133,9 @@ pub struct Transcription<'p> {
     x_l: Vec<f64>,
     x_u: Vec<f64>,
     pub x0: Vec<f64>,
+    /// Starting multipliers (physical units, those of a previous solution of the same rows and
+    /// variables), given to Ipopt, which reads them with `warm_start_init_point = "yes"`.
+    pub duals0: Option<Duals>,
     pattern: Vec<(usize, usize)>,
     kin: Vec<f64>,
     kin_d: Vec<Dual64>,
@@ -197,6 +201,7 @@ impl<'p> Transcription<'p> {
             x_l: vec![-INF; layout.n],
             x_u: vec![INF; layout.n],
             x0: vec![0.0; layout.n],
+            duals0: None,
             pattern: Vec::new(),
             kin: Vec::with_capacity(64),
             kin_d: Vec::with_capacity(64),
@@ -819,6 +824,13 @@ impl Transcription<'_> {
         x.iter().zip(&self.scale).map(|(a, s)| a / s).collect()
     }
 
+    /// A solution's multipliers in physical units from Ipopt's: its bound multipliers are those of
+    /// the scaled variables `x / scale` (`z_scaled = scale · z`); the rows are not scaled.
+    pub fn duals_to_physical(&self, lambda: &[f64], z_l: &[f64], z_u: &[f64]) -> Duals {
+        let bounds = z_l.iter().zip(z_u).zip(&self.scale).map(|((l, u), s)| (l - u) / s).collect();
+        Duals { constraints: lambda.to_vec(), bounds }
+    }
+
     /// Physical variables from Ipopt's scaled ones.
     pub fn to_physical(&self, x: &[f64]) -> Vec<f64> {
         x.iter().zip(&self.scale).map(|(a, s)| a * s).collect()
@@ -844,6 +856,18 @@ impl NlpProblem for Transcription<'_> {
     }
     fn initial_point(&self, x: &mut [f64]) {
         x.copy_from_slice(&self.to_scaled(&self.x0));
+    }
+
+    fn initial_multipliers(&self, lambda: &mut [f64], z_l: &mut [f64], z_u: &mut [f64]) -> bool {
+        let Some(d) = &self.duals0 else { return false };
+        if d.constraints.len() != lambda.len() || d.bounds.len() != z_l.len() {
+            return false;
+        }
+        lambda.copy_from_slice(&d.constraints);
+        for (((l, u), &z), s) in z_l.iter_mut().zip(z_u.iter_mut()).zip(&d.bounds).zip(&self.scale) {
+            (*l, *u) = ((z * s).max(0.0), (-z * s).max(0.0));
+        }
+        true
     }
     fn objective(&mut self, x: &[f64]) -> EvalResult<f64> {
         let xp = self.unscale(x);
