@@ -153,3 +153,58 @@ fn flatfoot_with_free_durations_converges_within_100_iterations() {
         fresh.header.objective
     );
 }
+
+/// The multipliers the committed flat-foot gait carries (format 1.2) are its solution's: at its
+/// knots the Lagrangian is stationary with them, `∇f + Jᵀλ − z_l + z_u ≈ 0` (Ipopt's
+/// convention, in the variables Ipopt sees; the variables that equal bounds fix excepted),
+/// where the objective's gradient alone is far from zero; and a warm start from the gait, which gives them to Ipopt, converges in a few
+/// iterations, fewer than from its knots alone (measured 5 against 12).
+#[test]
+fn the_committed_gait_carries_its_multipliers_and_a_warm_start_uses_them() {
+    use exo_opt::ipopt::NlpProblem;
+    let problem = Problem::load(&root().join("problems/flatfoot.toml")).unwrap();
+    let committed = Artifact::read(root().join("generated/flatfoot.bin")).unwrap();
+    assert_eq!(committed.header.format_version, (1, 2));
+    let duals = committed.duals.clone().expect("generated/flatfoot.bin carries its multipliers");
+
+    let mut nlp = exo_opt::transcription::Transcription::new(&problem);
+    nlp.x0 = exo_opt::generate::warm_start_from(&nlp.layout, &committed).unwrap();
+    nlp.duals0 = Some(duals);
+    let (n, m) = (nlp.n(), nlp.m());
+    let x = nlp.to_scaled(&nlp.x0);
+    let (mut lambda, mut z_l, mut z_u) = (vec![0.0; m], vec![0.0; n], vec![0.0; n]);
+    assert!(nlp.initial_multipliers(&mut lambda, &mut z_l, &mut z_u));
+    nlp.new_point(&x).unwrap();
+    let mut residual = vec![0.0; n];
+    nlp.gradient(&x, &mut residual).unwrap();
+    let gradient = residual.clone();
+    let structure = nlp.jacobian_structure();
+    let mut values = vec![0.0; structure.nnz()];
+    nlp.jacobian_values(&x, &mut values).unwrap();
+    for ((&r, &c), v) in structure.rows.iter().zip(&structure.cols).zip(&values) {
+        residual[c] += v * lambda[r];
+    }
+    for (r, (l, u)) in residual.iter_mut().zip(z_l.iter().zip(&z_u)) {
+        *r += u - l;
+    }
+    // Variables fixed by equal bounds (the initial posture, fixed durations) are parameters to
+    // Ipopt, which (3.11) gives them no multipliers: their rows of the residual are not its.
+    let (mut x_l, mut x_u, mut g_l, mut g_u) = (vec![0.0; n], vec![0.0; n], vec![0.0; m], vec![0.0; m]);
+    nlp.bounds(&mut x_l, &mut x_u, &mut g_l, &mut g_u);
+    let free = |i: &usize| x_l[*i] < x_u[*i];
+    let worst = (0..n).filter(free).fold(0.0f64, |a, i| a.max(residual[i].abs()));
+    let gradient = (0..n).filter(free).fold(0.0f64, |a, i| a.max(gradient[i].abs()));
+    assert!(gradient > 1.0, "the objective's gradient {gradient}");
+    assert!(worst < 1e-4 * gradient, "stationarity residual {worst} against a gradient of {gradient}");
+
+    let iterations = |start: &Artifact| {
+        let (g, _) = solve(&problem, Some(start), true).unwrap();
+        assert!(g.solution.status.is_success(), "{}", g.solution.status);
+        let (a, b) = (g.solution.objective, committed.header.objective);
+        assert!((a - b).abs() <= OBJECTIVE_RTOL * b.abs(), "objective {a} again, {b} committed");
+        g.solution.info.iterations
+    };
+    let with = iterations(&committed);
+    let without = iterations(&Artifact { duals: None, ..committed.clone() });
+    assert!(with <= 8 && with < without, "{with} iterations with the multipliers, {without} without");
+}
