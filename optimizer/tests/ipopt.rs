@@ -15,7 +15,11 @@ struct Hs071 {
     jacobian_bug: bool,
     /// Omit one Jacobian entry from the structure.
     missing_entry: bool,
+    /// Start from this point and these multipliers (λ, z_l, z_u) instead of Ipopt's example's.
+    start: Option<Start>,
 }
+
+type Start = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
 
 impl NlpProblem for Hs071 {
     fn n(&self) -> usize {
@@ -33,7 +37,17 @@ impl NlpProblem for Hs071 {
         g_u[1] = 40.0;
     }
     fn initial_point(&self, x: &mut [f64]) {
-        x.copy_from_slice(&[1.0, 5.0, 5.0, 1.0]);
+        match &self.start {
+            Some((x0, ..)) => x.copy_from_slice(x0),
+            None => x.copy_from_slice(&[1.0, 5.0, 5.0, 1.0]),
+        }
+    }
+    fn initial_multipliers(&self, lambda: &mut [f64], z_l: &mut [f64], z_u: &mut [f64]) -> bool {
+        let Some((_, l, zl, zu)) = &self.start else { return false };
+        lambda.copy_from_slice(l);
+        z_l.copy_from_slice(zl);
+        z_u.copy_from_slice(zu);
+        true
     }
     fn objective(&mut self, x: &[f64]) -> EvalResult<f64> {
         Ok(x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2])
@@ -134,6 +148,46 @@ fn hs071_exact_hessian() {
     assert!(sol.info.wall_time >= ev.eval_time());
     assert_eq!(ev.failures(), 0);
     assert!(sol.info.stop_reason.is_none());
+}
+
+/// A warm start from a solution's point and multipliers (`initial_multipliers`, read with
+/// `warm_start_init_point`) converges again at once; from the point alone, with the same
+/// options, Ipopt starts from zero multipliers and needs more iterations. A non-finite
+/// multiplier is refused before Ipopt runs.
+#[test]
+fn hs071_warm_start_from_its_multipliers() {
+    let cold = solve(&mut Hs071 { hessian: true, ..Default::default() }, &quiet()).unwrap();
+    assert_hs071(&cold);
+    let mut settings = quiet();
+    for (name, value) in [
+        ("mu_init", 1e-9),
+        ("warm_start_bound_push", 1e-9),
+        ("warm_start_bound_frac", 1e-9),
+        ("warm_start_slack_bound_push", 1e-9),
+        ("warm_start_slack_bound_frac", 1e-9),
+        ("warm_start_mult_bound_push", 1e-9),
+    ] {
+        settings.options.insert(name.into(), OptionValue::Num(value));
+    }
+    settings.options.insert("warm_start_init_point".into(), OptionValue::Str("yes".into()));
+    let start = (cold.x.clone(), cold.lambda.clone(), cold.z_l.clone(), cold.z_u.clone());
+    let warm =
+        solve(&mut Hs071 { hessian: true, start: Some(start.clone()), ..Default::default() }, &settings).unwrap();
+    assert_hs071(&warm);
+    let zero = (cold.x.clone(), vec![0.0; 2], vec![0.0; 4], vec![0.0; 4]);
+    let point_only = solve(&mut Hs071 { hessian: true, start: Some(zero), ..Default::default() }, &settings).unwrap();
+    assert_hs071(&point_only);
+    assert!(
+        warm.info.iterations <= 2 && warm.info.iterations < point_only.info.iterations,
+        "{} iterations from the multipliers, {} from the point alone, {} cold",
+        warm.info.iterations,
+        point_only.info.iterations,
+        cold.info.iterations
+    );
+    let mut bad = start;
+    bad.1[1] = f64::NAN;
+    let err = solve(&mut Hs071 { hessian: true, start: Some(bad), ..Default::default() }, &settings).unwrap_err();
+    assert!(matches!(&err, IpoptError::InvalidProblem(m) if m.contains("lambda[1]")), "{err}");
 }
 
 #[test]
