@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use crate::ipopt::{HessianMode, Solution, Solver};
+use crate::ipopt::{HessianMode, OptionValue, Solution, Solver};
 use crate::problem::Problem;
 use crate::transcription::{Family, Transcription};
 
@@ -22,8 +22,9 @@ pub struct NlpSize {
 pub struct Generated {
     /// Ipopt's solution; `x` in physical units, the multipliers as Ipopt's (scaled variables).
     pub solution: Solution,
-    /// The multipliers in physical units ([`Transcription::duals_to_physical`]), for the artifact.
-    pub duals: exo_model::artifact::Duals,
+    /// The multipliers in physical units ([`Transcription::duals_to_physical`]), for the artifact;
+    /// `None` when one is not finite.
+    pub duals: Option<exo_model::artifact::Duals>,
     pub size: NlpSize,
     pub wall_time_s: f64,
     /// Largest violation per constraint family at the solution.
@@ -41,11 +42,14 @@ pub fn solve<'p>(
 ) -> anyhow::Result<(Generated, Transcription<'p>)> {
     let start = Instant::now();
     let mut nlp = Transcription::new(problem);
+    let mut kind = None;
     if let Some(art) = warm_start {
         // Read artifacts are validated; one built in memory may not be, and
         // resampling relies on its structure (knots covering every domain).
         art.validate().map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
-        nlp.x0 = match WarmStart::of(problem, &nlp.layout, art) {
+        let of = WarmStart::of(problem, &nlp.layout, art);
+        kind = Some(of);
+        nlp.x0 = match of {
             WarmStart::SameGait => warm_start_from(&nlp.layout, art)?,
             WarmStart::OtherPatient => {
                 if !quiet {
@@ -92,7 +96,7 @@ pub fn solve<'p>(
     // both committed gaits, it halves Ipopt's time per iteration on the foot-rolling KKT systems
     // and takes fewer inertia corrections (docs/ipopt.md, "The KKT solve"). The problem file's
     // `[ipopt] mumps_pivot_order` wins.
-    settings.options.entry("mumps_pivot_order".to_owned()).or_insert(crate::ipopt::OptionValue::Int(6));
+    settings.options.entry("mumps_pivot_order".to_owned()).or_insert(OptionValue::Int(6));
     // No MUMPS scaling of the KKT matrix (neither the column permutation with scaling of its
     // maximum-weight matching nor the row and column scaling), and no iterative refinement unless
     // the residual asks for it: the variables and rows are scaled by the transcription already.
@@ -100,7 +104,7 @@ pub fn solve<'p>(
     // iteration 9 to 29 % lower, the same optima, the iteration counts within two
     // (docs/ipopt.md, "Scaling and refinement").
     for (option, value) in [("mumps_permuting_scaling", 0), ("mumps_scaling", 0), ("min_refinement_steps", 0)] {
-        settings.options.entry(option.to_owned()).or_insert(crate::ipopt::OptionValue::Int(value));
+        settings.options.entry(option.to_owned()).or_insert(OptionValue::Int(value));
     }
     // Start the barrier near convergence and leave the warm start where it is (Ipopt's defaults
     // push it 1 % into the interior and restart μ at 0.1, which undoes most of the warm start):
@@ -110,47 +114,39 @@ pub fn solve<'p>(
     // resampled warm start (another gait) starts with the problem's settings.
     //
     // With the artifact's multipliers (format 1.2, the same rows and variables), Ipopt starts from
-    // them too (`warm_start_init_point`, its pushes off the bounds as small as the primal ones):
-    // μ₀ = 1e-5 for the same model, 1e-3 for another patient. Measured on the flat-foot problem
-    // (docs/gait-generation.md, "Warm starts"): from its own gait 12 → 5 iterations, with the
-    // step 0.15 → 0.20 m 24 → 11, the short and tall patients 32 → 24 and 26 → 20.
-    let kind = warm_start.map(|art| WarmStart::of(problem, &nlp.layout, art));
-    if let (Some(art), Some(WarmStart::SameGait | WarmStart::OtherPatient)) = (warm_start, kind) {
-        match &art.duals {
-            Some(d) if d.constraints.len() == nlp.rows.len() && d.bounds.len() == nlp.layout.n => {
-                nlp.duals0 = Some(d.clone());
-            }
-            Some(d) if !quiet => eprintln!(
-                "exo-opt: the warm start's multipliers are for {} rows and {} variables, this problem has {} and {}: \
-                 Ipopt estimates them",
-                d.constraints.len(),
-                d.bounds.len(),
-                nlp.rows.len(),
-                nlp.layout.n
-            ),
-            _ => {}
-        }
+    // them too (`warm_start_init_point`, unless the problem file says "no"), its pushes off the
+    // bounds (`warm_start_X` for X = `bound_push`, `bound_frac`, `slack_bound_push`,
+    // `slack_bound_frac`, `mult_bound_push`) the primal ones: the problem file's X when it gives
+    // it. μ₀ = 1e-5 for the same model, 1e-3 for another patient. Measured on the flat-foot
+    // problem (docs/gait-generation.md, "Warm starts"): from its own gait 12 → 5 iterations, with
+    // the step 0.15 → 0.20 m 24 → 11, the short and tall patients 32 → 24 and 26 → 20.
+    let wants_duals = !matches!(settings.options.get("warm_start_init_point"), Some(OptionValue::Str(v)) if v == "no");
+    let same_rows = matches!(kind, Some(WarmStart::SameGait | WarmStart::OtherPatient));
+    if let Some(d) = warm_start.and_then(|art| art.duals.as_ref()).filter(|_| same_rows && wants_duals)
+        && let Err(e) = nlp.set_duals0(d.clone())
+        && !quiet
+    {
+        eprintln!("exo-opt: the warm start's multipliers are not this problem's ({e}): Ipopt estimates them");
     }
-    let duals = nlp.duals0.is_some();
+    let duals = nlp.has_duals0();
     let near = match kind {
         Some(WarmStart::SameGait) => Some((1e-5, 1e-6)),
         Some(WarmStart::OtherPatient) => Some((if duals { 1e-3 } else { 1e-2 }, 1e-5)),
         Some(WarmStart::OtherGait) | None => None,
     };
     if let Some((mu, push)) = near {
-        let mut options: Vec<(String, f64)> =
-            [("mu_init", mu), ("bound_push", push), ("bound_frac", push)].map(|(o, v)| (o.to_owned(), v)).into();
+        let mut options: Vec<(String, OptionValue)> = [("mu_init", mu), ("bound_push", push), ("bound_frac", push)]
+            .map(|(o, v)| (o.to_owned(), OptionValue::Num(v)))
+            .into();
         if duals {
-            settings
-                .options
-                .entry("warm_start_init_point".to_owned())
-                .or_insert(crate::ipopt::OptionValue::Str("yes".to_owned()));
+            options.push(("warm_start_init_point".to_owned(), OptionValue::Str("yes".to_owned())));
             for o in ["bound_push", "bound_frac", "slack_bound_push", "slack_bound_frac", "mult_bound_push"] {
-                options.push((format!("warm_start_{o}"), push));
+                let value = settings.options.get(o).cloned().unwrap_or(OptionValue::Num(push));
+                options.push((format!("warm_start_{o}"), value));
             }
         }
         for (name, value) in options {
-            settings.options.entry(name).or_insert(crate::ipopt::OptionValue::Num(value));
+            settings.options.entry(name).or_insert(value);
         }
     }
     let mut solver = Solver::new(settings);
@@ -160,7 +156,11 @@ pub fn solve<'p>(
     let solution = solver.solve(&mut nlp)?;
     let mut solution = solution;
     solution.x = nlp.to_physical(&solution.x);
-    let duals = nlp.duals_to_physical(&solution.lambda, &solution.z_l, &solution.z_u);
+    let duals = Some(nlp.duals_to_physical(&solution.lambda, &solution.z_l, &solution.z_u))
+        .filter(|d| d.constraints.iter().chain(&d.bounds).all(|x| x.is_finite()));
+    if duals.is_none() && !quiet {
+        eprintln!("exo-opt: a multiplier of the solution is not finite: the artifact carries none");
+    }
     let violations: Vec<(Family, f64)> = nlp.violations(&solution.x).into_iter().map(|(f, v, _)| (f, v)).collect();
     let max_violation = violations.iter().map(|v| v.1).fold(nlp.bound_violation(&solution.x), f64::max);
     let wall_time_s = start.elapsed().as_secs_f64();
@@ -325,7 +325,7 @@ pub fn build_artifact(nlp: &Transcription<'_>, x: &[f64], g: &Generated) -> exo_
             .collect(),
         actuated: model.actuated().map(|j| j.idx).collect(),
         contact_frames: pb.feet.iter().map(|f| model.frames[f.frame].name.clone()).collect(),
-        duals: Some(&g.duals).filter(|d| d.constraints.iter().chain(&d.bounds).all(|x| x.is_finite())).cloned(),
+        duals: g.duals.clone(),
     }
 }
 

@@ -169,7 +169,9 @@ fn the_committed_gait_carries_its_multipliers_and_a_warm_start_uses_them() {
 
     let mut nlp = exo_opt::transcription::Transcription::new(&problem);
     nlp.x0 = exo_opt::generate::warm_start_from(&nlp.layout, &committed).unwrap();
-    nlp.duals0 = Some(duals);
+    let wrong = exo_model::artifact::Duals { constraints: vec![0.0; 3], bounds: duals.bounds.clone() };
+    assert!(nlp.set_duals0(wrong).unwrap_err().contains("3 row"));
+    nlp.set_duals0(duals.clone()).unwrap();
     let (n, m) = (nlp.n(), nlp.m());
     let x = nlp.to_scaled(&nlp.x0);
     let (mut lambda, mut z_l, mut z_u) = (vec![0.0; m], vec![0.0; n], vec![0.0; n]);
@@ -184,6 +186,9 @@ fn the_committed_gait_carries_its_multipliers_and_a_warm_start_uses_them() {
     for ((&r, &c), v) in structure.rows.iter().zip(&structure.cols).zip(&values) {
         residual[c] += v * lambda[r];
     }
+    // In physical units (Ipopt's gradients are those of x / scale: a physical one is the scaled
+    // one over the scale, `to_scaled`), ∇f + Jᵀλ is the stored `z_l − z_u` itself.
+    let physical = nlp.to_scaled(&residual);
     for (r, (l, u)) in residual.iter_mut().zip(z_l.iter().zip(&z_u)) {
         *r += u - l;
     }
@@ -196,6 +201,12 @@ fn the_committed_gait_carries_its_multipliers_and_a_warm_start_uses_them() {
     let gradient = (0..n).filter(free).fold(0.0f64, |a, i| a.max(gradient[i].abs()));
     assert!(gradient > 1.0, "the objective's gradient {gradient}");
     assert!(worst < 1e-4 * gradient, "stationarity residual {worst} against a gradient of {gradient}");
+    let physical_gradient = (0..n).filter(free).fold(0.0f64, |a, i| a.max(physical[i].abs()));
+    let physical_worst = (0..n).filter(free).fold(0.0f64, |a, i| a.max((physical[i] - duals.bounds[i]).abs()));
+    assert!(
+        physical_worst < 1e-4 * physical_gradient,
+        "physical units: stationarity residual {physical_worst} against {physical_gradient}"
+    );
 
     let iterations = |start: &Artifact| {
         let (g, _) = solve(&problem, Some(start), true).unwrap();

@@ -265,7 +265,8 @@ pub struct Artifact {
 /// variables (those of the transcription that solved it, `exo_opt::transcription`), in the
 /// units of the artifact's physical variables: with `∇f + Jᵀλ − z_l + z_u = 0` (Ipopt's
 /// convention), `constraints` is λ and `bounds` is `z_l − z_u`, one per variable (a variable's
-/// two bounds are not active at once at a solution; a variable fixed by equal bounds is a
+/// two bounds are not active at once at a solution, and the inactive one's multiplier, of the
+/// order of the barrier parameter, is dropped; a variable fixed by equal bounds is a
 /// parameter to Ipopt 3.11, which gives it none: 0). They mean something only to a problem with
 /// the same rows and variables; a reader that cannot tell ignores them.
 #[derive(Debug, Clone, PartialEq)]

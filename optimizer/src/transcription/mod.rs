@@ -133,9 +133,8 @@ pub struct Transcription<'p> {
     x_l: Vec<f64>,
     x_u: Vec<f64>,
     pub x0: Vec<f64>,
-    /// Starting multipliers (physical units, those of a previous solution of the same rows and
-    /// variables), given to Ipopt, which reads them with `warm_start_init_point = "yes"`.
-    pub duals0: Option<Duals>,
+    /// Starting multipliers ([`Transcription::set_duals0`]).
+    duals0: Option<Duals>,
     pattern: Vec<(usize, usize)>,
     kin: Vec<f64>,
     kin_d: Vec<Dual64>,
@@ -824,6 +823,27 @@ impl Transcription<'_> {
         x.iter().zip(&self.scale).map(|(a, s)| a / s).collect()
     }
 
+    /// Starting multipliers (physical units, those of a previous solution of the same rows and
+    /// variables), given to Ipopt, which reads them with `warm_start_init_point = "yes"`. Refused
+    /// (naming both sizes) when they are not one per row and one per variable.
+    pub fn set_duals0(&mut self, duals: Duals) -> Result<(), String> {
+        let (m, n) = (self.rows.len(), self.layout.n);
+        if duals.constraints.len() != m || duals.bounds.len() != n {
+            return Err(format!(
+                "{} row and {} variable multipliers for {m} rows and {n} variables",
+                duals.constraints.len(),
+                duals.bounds.len()
+            ));
+        }
+        self.duals0 = Some(duals);
+        Ok(())
+    }
+
+    /// Whether starting multipliers are set ([`Transcription::set_duals0`]).
+    pub fn has_duals0(&self) -> bool {
+        self.duals0.is_some()
+    }
+
     /// A solution's multipliers in physical units from Ipopt's: its bound multipliers are those of
     /// the scaled variables `x / scale` (`z_scaled = scale · z`); the rows are not scaled.
     pub fn duals_to_physical(&self, lambda: &[f64], z_l: &[f64], z_u: &[f64]) -> Duals {
@@ -860,9 +880,6 @@ impl NlpProblem for Transcription<'_> {
 
     fn initial_multipliers(&self, lambda: &mut [f64], z_l: &mut [f64], z_u: &mut [f64]) -> bool {
         let Some(d) = &self.duals0 else { return false };
-        if d.constraints.len() != lambda.len() || d.bounds.len() != z_l.len() {
-            return false;
-        }
         lambda.copy_from_slice(&d.constraints);
         for (((l, u), &z), s) in z_l.iter_mut().zip(z_u.iter_mut()).zip(&d.bounds).zip(&self.scale) {
             (*l, *u) = ((z * s).max(0.0), (-z * s).max(0.0));
