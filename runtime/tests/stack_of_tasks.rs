@@ -734,11 +734,68 @@ fn infeasible_hard_constraints_and_iteration_cap() {
     assert_eq!(solver.solve(&tight.problem(&levels)), SotStatus::MaxIterations);
     assert!(solver.info().max_qp_iterations <= 2);
     // Proximal iterations are bounded too.
-    let settings = SotSettings { max_proximal_iterations: 1, proximal_tol: 0.0, ..SotSettings::default() };
+    let settings = SotSettings {
+        max_proximal_iterations: 1,
+        proximal_tol: 0.0,
+        pseudo_inverse_first: false,
+        ..SotSettings::default()
+    };
     let levels = stack.views();
     let mut solver = HierarchicalSolver::new(stack.dims(), settings);
     assert_eq!(solver.solve(&stack.problem(&levels)), SotStatus::ProximalLimit);
     assert!(solver.info().proximal_iterations <= stack.levels.len());
+}
+
+/// The pseudo-inverse recursion (2.35)–(2.37) against the cascade of QPs it stands in for, on
+/// SoT₁-shaped stacks with a redundant level (4 rows of rank 2, inconsistent: a least-squares
+/// level): where its point meets the bounds it is taken, solves no QP and agrees with the QPs;
+/// where the bounds matter, the QPs solve the stack exactly as with the recursion turned off,
+/// and the recursion's point (the stack without bounds) does cross a bound.
+#[test]
+fn pseudo_inverse_recursion_matches_the_qp_cascade() {
+    let mut rng = Rng::new(5);
+    let qp_only = SotSettings { pseudo_inverse_first: false, ..SotSettings::default() };
+    let (mut taken, mut declined) = (0, 0);
+    for trial in 0..120 {
+        let mut stack = sot1_like(&mut rng);
+        let n = stack.n;
+        let redundant = random_matrix(&mut rng, 4, n, 2);
+        let rhs: Vec<f64> = (0..4).map(|_| rng.range(-2.0, 2.0)).collect();
+        stack.levels.insert(1, eq_level(&redundant, &rhs));
+        // Loose bounds every other trial (the recursion's point inside), tight ones otherwise.
+        let scale = if trial % 2 == 0 { 1e3 } else { 0.05 };
+        for v in stack.lo.iter_mut().chain(stack.hi.iter_mut()) {
+            *v *= scale;
+        }
+        let (st, x, values, optima) = solve(&stack, SotSettings::default());
+        let info = last_info();
+        let (st_q, x_q, values_q, _) = solve(&stack, qp_only);
+        assert!(!last_info().pseudo_inverse);
+        if info.pseudo_inverse {
+            taken += 1;
+            assert_eq!((st, st_q), (SotStatus::Solved, SotStatus::Solved), "{info:?}");
+            assert_eq!(info.qp_solves, 0);
+            assert_eq!(info.levels_solved, stack.levels.len());
+            let d: Vec<f64> = x.iter().zip(&x_q).map(|(a, b)| a - b).collect();
+            assert!(norm(&d) <= 1e-8 * (1.0 + norm(&x_q)), "trial {trial}: |x - x_qp| = {:e}", norm(&d));
+            for (k, (v, w)) in values.iter().zip(&values_q).enumerate() {
+                // The QPs' proximal iterations stop within `proximal_tol` of the level's optimum;
+                // the recursion's least squares are exact.
+                assert!((v - w).abs() <= 1e-6 * (1.0 + w), "trial {trial} level {k}: {v} vs {w}");
+                assert!(v - optima[k] <= 1e-10 * (1.0 + v), "a lower level degraded level {k}");
+            }
+            assert!(x.iter().zip(&stack.lo).zip(&stack.hi).all(|((v, l), h)| l <= v && v <= h));
+        } else {
+            declined += 1;
+            assert_eq!(st, st_q);
+            assert_eq!(x, x_q, "trial {trial}: the QP path must be the same as without the recursion");
+            let free = Stack { lo: Vec::new(), hi: Vec::new(), ..stack.clone() };
+            let (st_free, x_free, _, _) = solve(&free, SotSettings::default());
+            assert!(last_info().pseudo_inverse && st_free == SotStatus::Solved);
+            assert!(x_free.iter().zip(&stack.lo).zip(&stack.hi).any(|((v, l), h)| v < l || v > h));
+        }
+    }
+    assert!(taken >= 50 && declined >= 50, "taken {taken}, declined {declined}");
 }
 
 #[test]

@@ -33,6 +33,17 @@
 //! `x` in the optimal set of the whole stack (a strictly convex QP, solved
 //! exactly), so that the result is unique.
 //!
+//! **First, without QPs.** A stack of equality tasks is first solved by the
+//! pseudo-inverse recursion of thesis (2.35)–(2.37), each level's
+//! minimum-norm least-squares step in the null space of the levels above
+//! (the same Householder basis, one small QR per level). When that point
+//! meets every hard constraint it is the constrained stack's solution: no
+//! level can do better with constraints than without, and it does as well.
+//! The cascade of QPs runs only when a bound would be crossed (or with
+//! inequality tasks): on the flat-foot `op` walk the QPs are solved a tenth
+//! as often as before
+//! ([`SotSettings::pseudo_inverse_first`], [`SotInfo::pseudo_inverse`]).
+//!
 //! Everything is preallocated by [`HierarchicalSolver::new`] for the largest
 //! QP (`n + max_ineq_rows` variables); each level's QP is posed in only the
 //! `d = n − rank` coordinates its null space has left plus its own slacks,
@@ -188,12 +199,19 @@ impl HierarchicalSolver {
         if let Some(st) = self.validate(problem) {
             return st;
         }
-        // Reset the fixed subspace.
-        self.basis.fill(0.0);
-        for i in 0..n {
-            self.basis[i * n + i] = 1.0;
+        if self.settings.pseudo_inverse_first
+            && problem.levels.iter().all(|l| l.ineq_rows() == 0)
+            && self.pseudo_inverse_recursion(problem)
+        {
+            self.info.pseudo_inverse = true;
+            self.finish(problem);
+            return SotStatus::Solved;
         }
-        self.rank = 0;
+        // The cascade of QPs, from scratch.
+        self.x.fill(0.0);
+        self.optimum.fill(f64::NAN);
+        self.info.levels_solved = 0;
+        self.reset_basis();
         let mut feasible = false;
         let mut proximal_limit = false;
         for k in 0..problem.levels.len() {
@@ -225,13 +243,102 @@ impl HierarchicalSolver {
         {
             return st;
         }
+        self.finish(problem);
+        if proximal_limit { SotStatus::ProximalLimit } else { SotStatus::Solved }
+    }
+
+    /// The fixed subspace emptied: `basis = I`, rank 0.
+    fn reset_basis(&mut self) {
+        let n = self.dims.n;
+        self.basis.fill(0.0);
+        for i in 0..n {
+            self.basis[i * n + i] = 1.0;
+        }
+        self.rank = 0;
+    }
+
+    /// Every level's value at the final `x` and the largest degradation of a level's optimum.
+    fn finish(&mut self, problem: &StackProblem<'_>) {
+        let n = self.dims.n;
         let mut worst: f64 = 0.0;
         for (k, level) in problem.levels.iter().enumerate() {
             self.residual[k] = level_value(level, n, &self.x);
             worst = worst.max(self.residual[k] - self.optimum[k]);
         }
         self.info.max_degradation = worst;
-        if proximal_limit { SotStatus::ProximalLimit } else { SotStatus::Solved }
+    }
+
+    /// The hierarchical pseudo-inverse recursion of thesis (2.35)–(2.37) for a stack of equality
+    /// tasks: level `k` moves `x̄` by `N (A_k N)⁺ (b_k − A_k x̄)`, in the null space `N` of the
+    /// levels above. The new rows are fixed first (Householder, as in the cascade), so that the
+    /// step is `Q y` over the `s` basis vectors they add, `y` the least-squares solution of
+    /// `(A_k Q) y = b_k − A_k x̄` (a Householder QR of the `p_k × s` matrix, rows the rank test
+    /// left out included): the minimum-norm least-squares step, which the cascade's proximal
+    /// iterations from `y = 0` converge to when no constraint is active. Then the minimum-norm
+    /// point of the last level set (`x̄ − N Nᵀ x̄`) when asked. Returns whether that point meets
+    /// every hard constraint (and is finite): it is then the constrained stack's solution.
+    /// No QP, no allocation: `O(Σ p_k s_k n)`.
+    fn pseudo_inverse_recursion(&mut self, problem: &StackProblem<'_>) -> bool {
+        let n = self.dims.n;
+        self.x.fill(0.0);
+        self.reset_basis();
+        for (k, level) in problem.levels.iter().enumerate() {
+            let pk = level.eq_rows();
+            if pk > 0 && self.rank < n {
+                let r0 = self.rank;
+                for i in 0..pk {
+                    self.e_res[i] = level.eq_rhs[i] - dot(&level.eq_matrix[i * n..(i + 1) * n], &self.x);
+                }
+                for i in 0..pk {
+                    self.fix_row(&level.eq_matrix[i * n..(i + 1) * n]);
+                }
+                let s = self.rank - r0;
+                if s > 0 {
+                    for i in 0..pk {
+                        let a = &level.eq_matrix[i * n..(i + 1) * n];
+                        for j in 0..s {
+                            self.m_proj[i * n + j] = dot(a, &self.basis[(r0 + j) * n..(r0 + j + 1) * n]);
+                        }
+                    }
+                    if !least_squares(&mut self.m_proj, n, pk, s, &mut self.e_res, &mut self.y, self.settings.rank_tol)
+                    {
+                        return false;
+                    }
+                    for j in 0..s {
+                        let yj = self.y[j];
+                        for (xi, vi) in self.x.iter_mut().zip(&self.basis[(r0 + j) * n..(r0 + j + 1) * n]) {
+                            *xi += yj * vi;
+                        }
+                    }
+                }
+            }
+            self.optimum[k] = level_value(level, n, &self.x);
+            self.info.levels_solved = k + 1;
+        }
+        let r = self.rank;
+        if self.settings.minimum_norm && r < n {
+            for j in r..n {
+                self.hv[j - r] = dot(&self.basis[j * n..(j + 1) * n], &self.x);
+            }
+            for j in r..n {
+                let c = self.hv[j - r];
+                for (xi, vi) in self.x.iter_mut().zip(&self.basis[j * n..(j + 1) * n]) {
+                    *xi -= c * vi;
+                }
+            }
+        }
+        let h = &problem.hard;
+        for (i, &xi) in self.x.iter().enumerate() {
+            let lo = h.lower.get(i).copied().unwrap_or(f64::NEG_INFINITY);
+            let hi = h.upper.get(i).copied().unwrap_or(f64::INFINITY);
+            if !(xi.is_finite() && xi >= lo && xi <= hi) {
+                return false;
+            }
+        }
+        (0..h.row_lower.len()).all(|i| {
+            let gx = dot(&h.matrix[i * n..(i + 1) * n], &self.x);
+            gx >= h.row_lower[i] && gx <= h.row_upper[i]
+        })
     }
 
     /// Sizes, NaN and infinities; `Some(status)` when the problem cannot be solved.
@@ -629,6 +736,74 @@ pub(crate) fn level_value(level: &Level<'_>, n: usize, x: &[f64]) -> f64 {
         f += viol * viol;
     }
     f
+}
+
+/// `y = argmin ‖T y − r‖` by Householder QR, `T` being `rows × cols` (row stride `stride`, at
+/// most as many columns as rows); `t` and `r` are overwritten. `false` when a column's part
+/// orthogonal to the previous ones is below `tol` times the largest column norm, or the result
+/// is not finite.
+fn least_squares(
+    t: &mut [f64],
+    stride: usize,
+    rows: usize,
+    cols: usize,
+    r: &mut [f64],
+    y: &mut [f64],
+    tol: f64,
+) -> bool {
+    if cols > rows {
+        return false;
+    }
+    let mut scale: f64 = 0.0;
+    for j in 0..cols {
+        scale = scale.max((0..rows).map(|i| t[i * stride + j] * t[i * stride + j]).sum::<f64>());
+    }
+    let scale = scale.sqrt();
+    for j in 0..cols {
+        let alpha2: f64 = (j..rows).map(|i| t[i * stride + j] * t[i * stride + j]).sum();
+        let alpha = alpha2.sqrt();
+        // (NaN columns fail too.)
+        if alpha.is_nan() || alpha <= tol * scale {
+            return false;
+        }
+        // v = (t_jj − a, t_{j+1..,j}), H = I − 2 v vᵀ / vᵀv maps the column to a e_j.
+        let tjj = t[j * stride + j];
+        let a = if tjj > 0.0 { -alpha } else { alpha };
+        let v0 = tjj - a;
+        let vtv = alpha2 - tjj * tjj + v0 * v0;
+        for c in j + 1..cols {
+            let mut p = v0 * t[j * stride + c];
+            for i in j + 1..rows {
+                p += t[i * stride + j] * t[i * stride + c];
+            }
+            let f = 2.0 * p / vtv;
+            t[j * stride + c] -= f * v0;
+            for i in j + 1..rows {
+                t[i * stride + c] -= f * t[i * stride + j];
+            }
+        }
+        let mut p = v0 * r[j];
+        for i in j + 1..rows {
+            p += t[i * stride + j] * r[i];
+        }
+        let f = 2.0 * p / vtv;
+        r[j] -= f * v0;
+        for i in j + 1..rows {
+            r[i] -= f * t[i * stride + j];
+        }
+        t[j * stride + j] = a;
+    }
+    for j in (0..cols).rev() {
+        let mut v = r[j];
+        for c in j + 1..cols {
+            v -= t[j * stride + c] * y[c];
+        }
+        y[j] = v / t[j * stride + j];
+        if !y[j].is_finite() {
+            return false;
+        }
+    }
+    true
 }
 
 #[inline]

@@ -138,6 +138,13 @@ pub struct SotSettings {
     /// After the last level, pick the minimum-norm `x` among the optimal
     /// points of the whole hierarchy (unique result).
     pub minimum_norm: bool,
+    /// Try the pseudo-inverse recursion of thesis (2.35)–(2.37) first: a stack of equality
+    /// tasks solved level by level in the null space of the levels above, without any QP. When
+    /// its point meets every hard constraint it is the solution of the constrained stack too
+    /// (each level's optimal value cannot be lower with constraints, and it is reached), so it is
+    /// returned; otherwise, or with inequality tasks, the cascade of QPs solves the stack.
+    /// `false` always runs the QPs (their result agrees to `proximal_tol`).
+    pub pseudo_inverse_first: bool,
     /// Settings of the Goldfarb–Idnani QP solved per proximal iteration
     /// (`max_iter` bounds its active-set changes).
     pub qp: QpSettings,
@@ -154,6 +161,7 @@ impl Default for SotSettings {
             constraint_margin: 1e-9,
             rank_tol: 1e-9,
             minimum_norm: true,
+            pseudo_inverse_first: true,
             qp: QpSettings { max_iter: 500, feasibility_tol: 1e-10, degeneracy_tol: 1e-10 },
         }
     }
@@ -189,6 +197,9 @@ pub struct SotInfo {
     pub status: SotStatus,
     /// Levels whose optimum was found and imposed on the lower ones.
     pub levels_solved: usize,
+    /// The stack was solved by the pseudo-inverse recursion (2.35)–(2.37), whose point met
+    /// every hard constraint: no QP was solved ([`SotSettings::pseudo_inverse_first`]).
+    pub pseudo_inverse: bool,
     /// QPs solved (one per proximal iteration, plus the minimum-norm stage).
     pub qp_solves: usize,
     /// Active-set changes summed over all QPs.
@@ -215,6 +226,7 @@ impl Default for SotInfo {
         Self {
             status: SotStatus::NotSolved,
             levels_solved: 0,
+            pseudo_inverse: false,
             qp_solves: 0,
             qp_iterations: 0,
             max_qp_iterations: 0,
