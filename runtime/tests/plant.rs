@@ -509,3 +509,56 @@ fn malformed_settings_and_inputs_are_errors() {
     let e = PlantPerturbations::from_toml_str("[noise]\nforce = \"loud\"\n", "cli").unwrap_err();
     assert!(e.to_string().contains("cli"), "{e}");
 }
+
+/// `Plant::step` reuses the position and velocity stages of the tick's closing `mj_forward` in
+/// its first substep. Against MuJoCo's own sequence (`substeps × mj_step`, then `mj_forward`),
+/// driven by the same torques from a standing start with a knee swaying under contact, and
+/// across a reset to another state: the states agree to rounding (the free joint's quaternion
+/// is normalized once less per tick), and so do the contact counts. Over a few hundred ticks
+/// only: this stiff loop amplifies any rounding difference about tenfold per 100 ms (1e-20 at
+/// 10 ms, 6e-13 at 1 s, 5e-8 at 3 s), as it would a change of compiler or of summation order; a
+/// stale stage would differ by far more at once.
+#[test]
+fn a_tick_equals_mujocos_own_steps_to_rounding() {
+    use exo_mujoco_sys as mj;
+    let model = model();
+    let (mut fast, mut reference) = (plant(PlantPerturbations::default()), plant(PlantPerturbations::default()));
+    let q0 = standing(&model, 0.002);
+    let v0 = vec![0.0; model.nv()];
+    fast.reset(&q0, &v0).unwrap();
+    reference.reset(&q0, &v0).unwrap();
+    let knee = model.actuated().find(|j| j.name.contains("knee")).expect("a knee").idx;
+    let substeps = settings().substeps;
+    let mut worst: f64 = 0.0;
+    for t in 0..600 {
+        if t == 300 {
+            // A reset to another state: the stages of the old one must not be reused.
+            let mut q1 = q0.clone();
+            q1[knee] += 0.1;
+            let v1: Vec<f64> = (0..model.nv()).map(|i| if i == knee { 0.5 } else { 0.0 }).collect();
+            fast.reset(&q1, &v1).unwrap();
+            reference.reset(&q1, &v1).unwrap();
+        }
+        let mut q_ref = q0.clone();
+        q_ref[knee] += 0.2 * (std::f64::consts::TAU * t as f64 / 1000.0).sin();
+        let tau = pd(&fast, &model, &q_ref);
+        fast.step(&tau).unwrap();
+        let (m, d) = reference.raw_ptrs();
+        // SAFETY: the reference plant's live model and data; ctrl has nu entries.
+        let (qpos_ref, ncon_ref) = unsafe {
+            std::ptr::copy_nonoverlapping(tau.as_ptr(), (*d).ctrl, tau.len());
+            for _ in 0..substeps {
+                mj::mj_step(m, d);
+            }
+            mj::mj_forward(m, d);
+            (std::slice::from_raw_parts((*d).qpos, (*m).nq as usize).to_vec(), (*d).ncon)
+        };
+        // SAFETY: as above, the fast plant's data.
+        let ncon = unsafe { (*fast.raw_ptrs().1).ncon };
+        assert_eq!(ncon, ncon_ref, "tick {t}: contacts");
+        for (a, b) in fast.mujoco_qpos().iter().zip(&qpos_ref) {
+            worst = worst.max((a - b).abs());
+        }
+    }
+    assert!(worst < 1e-12, "largest qpos difference {worst:e}");
+}

@@ -131,6 +131,9 @@ pub struct Plant {
     /// The readings of the last `sensing.delay_ticks` ticks before `readings`, oldest first.
     sensing_delay: VecDeque<SensorReadings>,
     yaw: f64,
+    /// The data's position and velocity stages are those of the current `qpos`, `qvel`: the last
+    /// call on it was a whole `mj_forward` ([`Plant::reset`], the end of [`Plant::step`]).
+    forward_current: bool,
     q: Vec<f64>,
     v: Vec<f64>,
     total_mass: f64,
@@ -234,6 +237,7 @@ impl Plant {
                 foot_forces: vec![],
             },
             yaw: 0.0,
+            forward_current: false,
             q: vec![],
             v: vec![],
             total_mass: plant_model.mass,
@@ -420,7 +424,9 @@ impl Plant {
         &self.map
     }
     /// Raw MuJoCo pointers, for tests and tools that need more than this wrapper offers. Do not
-    /// free them.
+    /// free them, and do not write the state (`qpos`, `qvel`) through them: [`Plant::step`]
+    /// reuses the position and velocity stages of the data's last `mj_forward`
+    /// ([`Plant::reset`] sets a state).
     pub fn raw_ptrs(&self) -> (*mut mj::mjModel, *mut mj::mjData) {
         (self.m.as_ptr(), self.d.as_ptr())
     }
@@ -470,6 +476,7 @@ impl Plant {
             self.map.exo_to_mujoco(q, v, qpos, qvel);
             mj::mj_forward(self.m.as_ptr(), self.d.as_ptr());
         }
+        self.forward_current = true;
         self.yaw = if self.map.floating { q[5] } else { 0.0 };
         self.rng = NoiseRng::new(self.perturbations.noise.seed);
         self.delay = (0..self.perturbations.actuation.delay_ticks).map(|_| vec![0.0; self.n_act]).collect();
@@ -522,7 +529,9 @@ impl Plant {
             }
         }
         let (m, d) = (self.m.as_ptr(), self.d.as_ptr());
-        for _ in 0..self.settings.substeps {
+        // SAFETY: valid model.
+        let euler = unsafe { (*m).opt.integrator } == mj::mjtIntegrator__mjINT_EULER as c_int;
+        for sub in 0..self.settings.substeps {
             // SAFETY: valid model/data; ctrl has nu entries, xfrc_applied 6·nbody.
             unsafe {
                 let dd = &mut *d;
@@ -542,12 +551,28 @@ impl Plant {
                         }
                     }
                 }
-                mj::mj_step(m, d);
+                if sub == 0 && euler && self.forward_current {
+                    // mj_step without its position and velocity stages: the last tick's closing
+                    // mj_forward evaluated them (kinematics, contacts, constraint Jacobians,
+                    // velocity terms, their sensors) at this very qpos and qvel; since then only
+                    // the inputs of the acceleration stage (ctrl, qfrc_applied, xfrc_applied)
+                    // changed. The one difference is rounding: mj_kinematics normalizes the
+                    // free joint's quaternion in qpos, and normalizing it a second time can move
+                    // its last bit (docs/plant.md, "Ticks").
+                    mj::mj_checkPos(m, d);
+                    mj::mj_checkVel(m, d);
+                    mj::mj_forwardSkip(m, d, mj::mjtStage__mjSTAGE_VEL as c_int, 0);
+                    mj::mj_checkAcc(m, d);
+                    mj::mj_Euler(m, d);
+                } else {
+                    mj::mj_step(m, d);
+                }
             }
         }
         // SAFETY: as above; mj_forward evaluates positions, velocities, contacts, constraint
         // forces and sensors at the new state without integrating.
         unsafe { mj::mj_forward(m, d) };
+        self.forward_current = true;
         let (_, dd) = self.raw();
         let bad = dd.warning[mj::mjtWarning__mjWARN_BADQACC as usize].number > 0
             || dd.warning[mj::mjtWarning__mjWARN_BADQPOS as usize].number > 0
