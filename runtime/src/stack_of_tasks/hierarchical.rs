@@ -90,6 +90,12 @@ pub struct HierarchicalSolver {
     rows: usize,
     /// `Nᵀ`-products of a Householder reflection (`fix_row`).
     hu: Vec<f64>,
+    /// The basis and its rank after each level of the last pseudo-inverse recursion: the cascade
+    /// that may follow fixes the same rows in the same order, so it takes them from here.
+    level_basis: Vec<f64>,
+    level_rank: Vec<usize>,
+    /// Levels recorded in `level_basis` (all of them unless the recursion stopped early).
+    recorded_levels: usize,
     optimum: Vec<f64>,
     residual: Vec<f64>,
     info: SotInfo,
@@ -134,6 +140,9 @@ impl HierarchicalSolver {
             gproj: vec![0.0; n],
             hv: vec![0.0; n],
             hu: vec![0.0; n],
+            level_basis: vec![0.0; dims.max_levels * n * n],
+            level_rank: vec![0; dims.max_levels],
+            recorded_levels: 0,
             rows: 0,
             optimum: vec![f64::NAN; dims.max_levels],
             residual: vec![f64::NAN; dims.max_levels],
@@ -199,10 +208,8 @@ impl HierarchicalSolver {
         if let Some(st) = self.validate(problem) {
             return st;
         }
-        if self.settings.pseudo_inverse_first
-            && problem.levels.iter().all(|l| l.ineq_rows() == 0)
-            && self.pseudo_inverse_recursion(problem)
-        {
+        let recursion = self.settings.pseudo_inverse_first && problem.levels.iter().all(|l| l.ineq_rows() == 0);
+        if recursion && self.pseudo_inverse_recursion(problem) {
             self.info.pseudo_inverse = true;
             self.finish(problem);
             return SotStatus::Solved;
@@ -233,8 +240,14 @@ impl HierarchicalSolver {
                 self.rel_lo[base + i] = level.ineq_lower[i].min(v);
                 self.rel_hi[base + i] = level.ineq_upper[i].max(v);
             }
-            for i in 0..level.eq_rows() {
-                self.fix_row(&level.eq_matrix[i * n..(i + 1) * n]);
+            if recursion && k < self.recorded_levels {
+                // The recursion fixed these rows from the same basis: the same bits.
+                self.basis.copy_from_slice(&self.level_basis[k * n * n..(k + 1) * n * n]);
+                self.rank = self.level_rank[k];
+            } else {
+                for i in 0..level.eq_rows() {
+                    self.fix_row(&level.eq_matrix[i * n..(i + 1) * n]);
+                }
             }
             self.info.levels_solved = k + 1;
         }
@@ -282,6 +295,7 @@ impl HierarchicalSolver {
         let n = self.dims.n;
         self.x.fill(0.0);
         self.reset_basis();
+        self.recorded_levels = 0;
         for (k, level) in problem.levels.iter().enumerate() {
             let pk = level.eq_rows();
             if pk > 0 && self.rank < n {
@@ -314,6 +328,9 @@ impl HierarchicalSolver {
             }
             self.optimum[k] = level_value(level, n, &self.x);
             self.info.levels_solved = k + 1;
+            self.level_basis[k * n * n..(k + 1) * n * n].copy_from_slice(&self.basis);
+            self.level_rank[k] = self.rank;
+            self.recorded_levels = k + 1;
         }
         let r = self.rank;
         if self.settings.minimum_norm && r < n {
