@@ -907,21 +907,23 @@ impl PassiveController {
         {
             // The joint motion of the CoM correction (2.18)–(2.19) beyond the reference c̈*: the
             // least-norm Δq̈ with `J_feet Δq̈ = 0` and `J_c Δq̈ = c̈^d − c̈*` (the same Jacobians,
-            // a two-level stack without bounds) (`com_correction_leak`).
+            // a two-level stack without bounds) (`com_correction_leak`): thesis (2.36) in the
+            // basis the stack just built for the same two levels; by the two-level stack itself
+            // should that solve not have got past them.
             for (b, (d, a)) in self.b1_nom.iter_mut().zip(cdd_d.iter().zip(&r.com_acc)) {
                 *b = d - a;
             }
-            self.zero_rhs[..rows0].fill(0.0);
-            let levels_corr = [
-                Level::equalities(&self.a[0][..rows0 * nv], &self.zero_rhs[..rows0]),
-                Level::equalities(&self.a[1], &self.b1_nom),
-            ];
-            let problem = StackProblem { n: nv, hard: HardConstraints::default(), levels: &levels_corr };
-            let st = self.solver.solve(&problem);
-            if matches!(st, SotStatus::Solved | SotStatus::ProximalLimit) {
-                self.com_qdd.copy_from_slice(self.solver.solution());
-            } else {
-                self.com_qdd.fill(0.0);
+            let com_level = Level::equalities(&self.a[1], &self.b1_nom);
+            if !self.solver.level_step(1, &com_level, &mut self.com_qdd) {
+                self.zero_rhs[..rows0].fill(0.0);
+                let levels_corr = [Level::equalities(&self.a[0][..rows0 * nv], &self.zero_rhs[..rows0]), com_level];
+                let problem = StackProblem { n: nv, hard: HardConstraints::default(), levels: &levels_corr };
+                let st = self.solver.solve(&problem);
+                if matches!(st, SotStatus::Solved | SotStatus::ProximalLimit) {
+                    self.com_qdd.copy_from_slice(self.solver.solution());
+                } else {
+                    self.com_qdd.fill(0.0);
+                }
             }
         }
         let qdd = &self.out.qdd;

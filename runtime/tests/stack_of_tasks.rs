@@ -798,6 +798,52 @@ fn pseudo_inverse_recursion_matches_the_qp_cascade() {
     assert!(taken >= 50 && declined >= 50, "taken {taken}, declined {declined}");
 }
 
+/// `level_step` (thesis (2.36) with the higher levels' targets at zero, in the basis of the last
+/// solve) against the two-level stack it stands for, solved from scratch: levels 0 and 1 of a
+/// SoT₁-shaped stack with level 0's right-hand side zeroed, level 1's replaced, no bounds.
+#[test]
+fn level_step_matches_the_two_level_stack() {
+    let mut rng = Rng::new(21);
+    for trial in 0..60 {
+        let stack = sot1_like(&mut rng);
+        let n = stack.n;
+        let levels = stack.views();
+        let mut solver = HierarchicalSolver::new(stack.dims(), SotSettings::default());
+        assert_eq!(solver.solve(&stack.problem(&levels)), SotStatus::Solved);
+        let rhs: Vec<f64> = (0..2).map(|_| rng.range(-3.0, 3.0)).collect();
+        let com = Level::equalities(&stack.levels[1].a, &rhs);
+        let mut step = vec![f64::NAN; n];
+        assert!(solver.level_step(1, &com, &mut step));
+        let two = Stack {
+            lo: Vec::new(),
+            hi: Vec::new(),
+            levels: vec![eq_level(&stack.levels[0].a, &[0.0; 12]), eq_level(&stack.levels[1].a, &rhs)],
+            ..stack.clone()
+        };
+        let (st, x, _, _) = solve(&two, SotSettings::default());
+        assert_eq!(st, SotStatus::Solved);
+        let d: Vec<f64> = step.iter().zip(&x).map(|(a, b)| a - b).collect();
+        assert!(norm(&d) <= 1e-12 * (1.0 + norm(&x)), "trial {trial}: {:e}", norm(&d));
+        // Level 0's rows stay at zero, level 1's reach the new targets (12 + 2 rows, rank 14).
+        for i in 0..12 {
+            let r: f64 = (0..n).map(|j| stack.levels[0].a[i * n + j] * step[j]).sum();
+            assert!(r.abs() < 1e-10, "trial {trial}: feet row {i} moved by {r}");
+        }
+        for i in 0..2 {
+            let r: f64 = (0..n).map(|j| stack.levels[1].a[i * n + j] * step[j]).sum::<f64>() - rhs[i];
+            assert!(r.abs() < 1e-10, "trial {trial}: CoM row {i} misses by {r}");
+        }
+        // Not past a level the solve did not reach, nor with the wrong sizes.
+        assert!(!solver.level_step(4, &com, &mut step));
+        assert!(!solver.level_step(1, &com, &mut step[..n - 1]));
+        let mut bad = stack.clone();
+        bad.levels[0].b[0] = f64::NAN;
+        let bad_levels = bad.views();
+        assert_eq!(solver.solve(&bad.problem(&bad_levels)), SotStatus::InvalidInput);
+        assert!(!solver.level_step(0, &com, &mut step));
+    }
+}
+
 #[test]
 fn sot1_shape_default_solves_converge() {
     let mut rng = Rng::new(11);

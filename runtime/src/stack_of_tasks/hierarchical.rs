@@ -150,6 +150,49 @@ impl HierarchicalSolver {
         }
     }
 
+    /// The minimum-norm `x` that keeps the rows of levels `0..k` of the last solve at zero and
+    /// fits the rows of its level `k` to other right-hand sides, in the least-squares sense:
+    /// `Q_k (A_k Q_k)⁺ b`, `Q_k` the basis vectors the rows of level `k` added — thesis (2.36)
+    /// with the higher levels' targets at zero, from the basis the solve built (no QP, no new
+    /// basis). `level` must have the matrix of level `k` of that solve. Written to `out`
+    /// (length `n`); `false`, `out` untouched, when the last solve did not get past level `k`,
+    /// the row count differs, or the least squares fail.
+    pub fn level_step(&mut self, k: usize, level: &Level<'_>, out: &mut [f64]) -> bool {
+        let n = self.dims.n;
+        let pk = level.eq_rows();
+        if k >= self.info.levels_solved
+            || out.len() != n
+            || pk > self.dims.max_eq_rows
+            || level.eq_matrix.len() != pk * n
+            || level.ineq_rows() != 0
+        {
+            return false;
+        }
+        let r0 = if k == 0 { 0 } else { self.level_rank[k - 1] };
+        let s = self.level_rank[k] - r0;
+        if s > pk {
+            return false;
+        }
+        for i in 0..pk {
+            let a = &level.eq_matrix[i * n..(i + 1) * n];
+            self.e_res[i] = level.eq_rhs[i];
+            for j in 0..s {
+                self.m_proj[i * n + j] = dot(a, &self.basis[(r0 + j) * n..(r0 + j + 1) * n]);
+            }
+        }
+        if s > 0 && !least_squares(&mut self.m_proj, n, pk, s, &mut self.e_res, &mut self.y, self.settings.rank_tol) {
+            return false;
+        }
+        out.fill(0.0);
+        for j in 0..s {
+            let yj = self.y[j];
+            for (o, vi) in out.iter_mut().zip(&self.basis[(r0 + j) * n..(r0 + j + 1) * n]) {
+                *o += yj * vi;
+            }
+        }
+        true
+    }
+
     /// Sizes this solver was built for.
     pub fn dims(&self) -> SotDims {
         self.dims
@@ -248,6 +291,7 @@ impl HierarchicalSolver {
                 for i in 0..level.eq_rows() {
                     self.fix_row(&level.eq_matrix[i * n..(i + 1) * n]);
                 }
+                self.level_rank[k] = self.rank;
             }
             self.info.levels_solved = k + 1;
         }
