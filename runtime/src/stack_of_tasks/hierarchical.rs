@@ -173,24 +173,28 @@ impl HierarchicalSolver {
         if s > pk {
             return false;
         }
-        for i in 0..pk {
-            let a = &level.eq_matrix[i * n..(i + 1) * n];
-            self.e_res[i] = level.eq_rhs[i];
-            for j in 0..s {
-                self.m_proj[i * n + j] = dot(a, &self.basis[(r0 + j) * n..(r0 + j + 1) * n]);
-            }
-        }
-        if s > 0 && !least_squares(&mut self.m_proj, n, pk, s, &mut self.e_res, &mut self.y, self.settings.rank_tol) {
+        self.e_res[..pk].copy_from_slice(level.eq_rhs);
+        if s > 0 && !self.least_squares_in_basis(level.eq_matrix, r0, s) {
             return false;
         }
         out.fill(0.0);
-        for j in 0..s {
-            let yj = self.y[j];
-            for (o, vi) in out.iter_mut().zip(&self.basis[(r0 + j) * n..(r0 + j + 1) * n]) {
-                *o += yj * vi;
+        add_combination(&self.basis[r0 * n..(r0 + s) * n], &self.y[..s], out);
+        true
+    }
+
+    /// `y = argmin ‖(A Q) y − e‖` over the basis vectors `Q = q_{r0 .. r0 + s}`, `A` the rows
+    /// of `a` and `e` in `e_res` (both overwritten, `A Q` in `m_proj`): the least squares of a
+    /// level in the basis its rows added. `false` when they fail.
+    fn least_squares_in_basis(&mut self, a: &[f64], r0: usize, s: usize) -> bool {
+        let n = self.dims.n;
+        let pk = a.len() / n;
+        for i in 0..pk {
+            let row = &a[i * n..(i + 1) * n];
+            for j in 0..s {
+                self.m_proj[i * n + j] = dot(row, &self.basis[(r0 + j) * n..(r0 + j + 1) * n]);
             }
         }
-        true
+        least_squares(&mut self.m_proj, n, pk, s, &mut self.e_res, &mut self.y, self.settings.rank_tol)
     }
 
     /// Sizes this solver was built for.
@@ -352,22 +356,10 @@ impl HierarchicalSolver {
                 }
                 let s = self.rank - r0;
                 if s > 0 {
-                    for i in 0..pk {
-                        let a = &level.eq_matrix[i * n..(i + 1) * n];
-                        for j in 0..s {
-                            self.m_proj[i * n + j] = dot(a, &self.basis[(r0 + j) * n..(r0 + j + 1) * n]);
-                        }
-                    }
-                    if !least_squares(&mut self.m_proj, n, pk, s, &mut self.e_res, &mut self.y, self.settings.rank_tol)
-                    {
+                    if !self.least_squares_in_basis(level.eq_matrix, r0, s) {
                         return false;
                     }
-                    for j in 0..s {
-                        let yj = self.y[j];
-                        for (xi, vi) in self.x.iter_mut().zip(&self.basis[(r0 + j) * n..(r0 + j + 1) * n]) {
-                            *xi += yj * vi;
-                        }
-                    }
+                    add_combination(&self.basis[r0 * n..(r0 + s) * n], &self.y[..s], &mut self.x);
                 }
             }
             self.optimum[k] = level_value(level, n, &self.x);
@@ -797,6 +789,15 @@ pub(crate) fn level_value(level: &Level<'_>, n: usize, x: &[f64]) -> f64 {
         f += viol * viol;
     }
     f
+}
+
+/// `out += Σ_j y_j v_j`, `v_j` the rows of `vectors` (each `out.len()` long), in order.
+fn add_combination(vectors: &[f64], y: &[f64], out: &mut [f64]) {
+    for (v, &yj) in vectors.chunks_exact(out.len()).zip(y) {
+        for (o, vi) in out.iter_mut().zip(v) {
+            *o += yj * vi;
+        }
+    }
 }
 
 /// `y = argmin ‖T y − r‖` by Householder QR, `T` being `rows × cols` (row stride `stride`, at
