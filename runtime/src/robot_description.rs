@@ -29,6 +29,7 @@
 //! sole_thickness = 0.02    # m, the sole collision box
 //! friction = 0.7           # sole–ground sliding friction
 //! noslip_iterations = 5
+//! substeps = 2             # physics steps per 1 ms tick
 //! [gains]                  # the keys of `exo-run play --gains FILE`
 //! admittance = [30.0, 30.0]
 //! ```
@@ -69,6 +70,9 @@ pub struct PlantDescription {
     pub friction: Option<f64>,
     /// [`PlantSettings::noslip_iterations`].
     pub noslip_iterations: Option<usize>,
+    /// Physics steps per control tick ([`PlantSettings::substeps`]); the physics step is the tick
+    /// (1 ms) over them. Default 2.
+    pub substeps: Option<usize>,
 }
 
 /// `[joint_groups]` of a robot description: actuated joints by name; a group left out is
@@ -251,6 +255,11 @@ impl RobotDescription {
         }
         if let Some(n) = p.noslip_iterations {
             s.noslip_iterations = n;
+        }
+        if let Some(n) = p.substeps {
+            let tick = s.tick();
+            s.substeps = n;
+            s.timestep = tick / n.max(1) as f64;
         }
         s.locked_joints = self.locked_joints.iter().map(|(k, v)| (k.clone(), *v)).collect();
     }

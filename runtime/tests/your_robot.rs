@@ -355,6 +355,24 @@ fn a_locked_joint_holds_its_angle_under_any_torque_and_the_walk_goes_on() {
     );
 }
 
+/// `[plant] substeps`: the physics step is the 1 ms tick over them; out of [1, 100] refused
+/// naming the file and the table.
+#[test]
+fn plant_substeps_divide_the_tick() {
+    let (art, _) = minibiped();
+    let mut model = parse_urdf(&art.model_urdf, ARTIFACT, BaseKind::Floating).unwrap();
+    let feet = feet_of(&art, ARTIFACT, &mut model).unwrap();
+    for (n, step) in [(1, 1e-3), (2, 0.5e-3), (4, 0.25e-3)] {
+        let d = RobotDescription::parse(&format!("[plant]\nsubsteps = {n}\n"), "r.toml").unwrap();
+        let s = d.plant_settings(&model, feet.clone()).unwrap();
+        assert_eq!((s.substeps, s.timestep, s.tick()), (n, step, 1e-3));
+    }
+    for n in [0, 101] {
+        let e = RobotDescription::parse(&format!("[plant]\nsubsteps = {n}\n"), "r.toml").unwrap_err();
+        assert!(e.contains("r.toml") && e.contains("[plant]") && e.contains("substeps"), "{e}");
+    }
+}
+
 #[test]
 fn an_artifact_carries_its_robot_description_in_its_problem() {
     let (mut art, _) = minibiped();

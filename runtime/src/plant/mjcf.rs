@@ -125,8 +125,8 @@ impl PlantSettings {
         if !(self.timestep > 0.0 && self.timestep <= 1e-3) {
             return bad(format!("timestep {} s must be in (0, 1 ms]", self.timestep));
         }
-        if self.substeps == 0 {
-            return bad("substeps must be at least 1".into());
+        if self.substeps == 0 || self.substeps > 100 {
+            return bad(format!("substeps {} must be in [1, 100]", self.substeps));
         }
         if !(self.friction.is_finite() && self.friction > 0.0) {
             return bad(format!("friction {} must be positive", self.friction));
