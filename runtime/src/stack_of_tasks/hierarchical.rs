@@ -723,17 +723,8 @@ impl HierarchicalSolver {
 
     /// `x̄ ← x̄ + N y`.
     fn apply_step(&mut self, d: usize) {
-        let n = self.dims.n;
-        let r = self.rank;
-        for j in 0..d {
-            let yj = self.y[j];
-            if yj != 0.0 {
-                let v = &self.basis[(r + j) * n..(r + j + 1) * n];
-                for (xi, vi) in self.x.iter_mut().zip(v) {
-                    *xi += yj * vi;
-                }
-            }
-        }
+        let (n, r) = (self.dims.n, self.rank);
+        add_combination(&self.basis[r * n..(r + d) * n], &self.y[..d], &mut self.x);
     }
 
     /// `min ½‖x̄ + N y‖²` over the optimal set of the whole stack.
@@ -791,11 +782,14 @@ pub(crate) fn level_value(level: &Level<'_>, n: usize, x: &[f64]) -> f64 {
     f
 }
 
-/// `out += Σ_j y_j v_j`, `v_j` the rows of `vectors` (each `out.len()` long), in order.
+/// `out += Σ_j y_j v_j`, `v_j` the rows of `vectors` (each `out.len()` long), in order, the
+/// zero coefficients skipped.
 fn add_combination(vectors: &[f64], y: &[f64], out: &mut [f64]) {
     for (v, &yj) in vectors.chunks_exact(out.len()).zip(y) {
-        for (o, vi) in out.iter_mut().zip(v) {
-            *o += yj * vi;
+        if yj != 0.0 {
+            for (o, vi) in out.iter_mut().zip(v) {
+                *o += yj * vi;
+            }
         }
     }
 }
