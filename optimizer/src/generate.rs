@@ -57,7 +57,7 @@ pub fn solve<'p>(
                         "exo-opt: warm start retargeted from the artifact's model (another patient) to the problem's"
                     );
                 }
-                warm_start_retargeted(problem, &nlp.layout, art)?
+                warm_start_retargeted(&nlp, art)?
             }
             WarmStart::OtherGait => {
                 let (x, resampled) = warm_start_resampled(problem, &nlp.layout, &nlp.x0, art);
@@ -458,19 +458,27 @@ pub fn warm_start_from(
     Ok(x)
 }
 
-/// A warm start from another patient's gait of the same transcription (re-tailoring): each
-/// knot's feet keep the poses they have in the artifact's own model, the base keeps its
-/// horizontal position and orientation, and the new model's base height and joints reach those
-/// feet by inverse kinematics; velocities and accelerations by finite differences of that
-/// motion; the wrenches scaled by the ratio of the two models' masses; the torques by the new
-/// model's RNEA. Fails when the artifact's model is unreadable or lacks a foot frame.
-pub fn warm_start_retargeted(
-    problem: &Problem,
-    layout: &crate::collocation::Layout,
-    art: &exo_model::artifact::Artifact,
-) -> anyhow::Result<Vec<f64>> {
+/// A warm start from another patient's gait of the same transcription (re-tailoring).
+///
+/// At each point, in the artifact's own model: the feet's poses and the CoM's horizontal
+/// position. The new model's base position and joints reach them by inverse kinematics (the base
+/// orientation kept), except the coordinates the NLP fixes there (a held posture), which take
+/// their values. Velocities and accelerations are the time derivatives of that retargeted motion:
+/// central differences of the pose map along the artifact's own path, `q ± δ v + δ²/2 a` with
+/// δ = 2 ms, so that the contact feet stay still to the IK's precision (not finite differences
+/// between points). The wrenches are scaled by the ratio of the two models' masses, then changed by
+/// the least amount that balances the floating base's six rows of (2.10) (the components the NLP
+/// fixes, such as an unloading foot's, left alone); the torques are the new model's RNEA. Keeping
+/// the CoM rather than the base keeps the CoP (2.9) near the artifact's. Fails when the artifact's
+/// model is unreadable or lacks a foot frame.
+pub fn warm_start_retargeted(nlp: &Transcription<'_>, art: &exo_model::artifact::Artifact) -> anyhow::Result<Vec<f64>> {
     use exo_model::spatial::{Force, Vec3};
-    use exo_model::{Data, ExternalWrench, forward_kinematics, frame_placement};
+    use exo_model::{
+        Data, ExternalWrench, ReferenceFrame, center_of_mass, forward_kinematics, frame_jacobian, frame_placement, rnea,
+    };
+    use nalgebra::{DMatrix, DVector};
+    let (problem, layout) = (nlp.problem, &nlp.layout);
+    let (x_l, x_u) = nlp.variable_ranges();
     let mut x = warm_start_from(layout, art)?;
     let mut old = exo_model::parse_urdf(&art.model_urdf, "the warm start's model", exo_model::BaseKind::Floating)
         .map_err(|e| anyhow::anyhow!("warm start: {e}"))?;
@@ -484,32 +492,86 @@ pub fn warm_start_retargeted(
             old.frame_id(name).ok_or_else(|| anyhow::anyhow!("warm start: its model has no foot frame `{name}`"))
         })
         .collect::<anyhow::Result<_>>()?;
-    let nq = layout.nq;
+    let (nq, nv) = (layout.nq, layout.nv);
     let mut old_data = Data::new(&old);
+    let mut ik_data = Data::new(model);
     let mut data = Data::new(model);
-    let cols: Vec<usize> = std::iter::once(2).chain(model.actuated().map(|j| j.idx)).collect();
-    let mut qs = Vec::with_capacity(layout.points.len());
-    for p in 0..layout.points.len() {
-        let mut q = x[layout.q(p)..layout.q(p) + nq].to_vec();
-        forward_kinematics(&old, &mut old_data, &q);
-        let targets: Vec<_> = old_frames.iter().map(|&f| frame_placement(&old, &old_data, f)).collect();
-        crate::guess::feet_ik(problem, &mut data, &mut q, &cols, &targets);
-        qs.push(q);
-    }
-    let vs = crate::guess::time_derivative(layout, &qs);
-    let accs = crate::guess::time_derivative(layout, &vs);
+    // The base position and every actuated joint.
+    let cols: Vec<usize> = [0, 1, 2].into_iter().chain(model.actuated().map(|j| j.idx)).collect();
     let ratio = model.mass / old.mass;
-    for (p, pt) in layout.points.iter().enumerate() {
-        let mut fext = Vec::with_capacity(pt.frames.len());
-        for (k, &frame) in pt.frames.iter().enumerate() {
-            let w = &mut x[layout.wrench(p, k)..layout.wrench(p, k) + 6];
-            w.iter_mut().for_each(|c| *c *= ratio);
-            fext.push(ExternalWrench {
-                frame,
-                wrench: Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) },
-            });
+    let delta = 2e-3;
+    // The new model's pose at the artifact's state a time `s` away along its path (to second
+    // order), moving `moved` from `start`; the other coordinates of `cols` are `start`'s.
+    let mut retarget = |[q, v, a]: [&[f64]; 3], s: f64, start: &[f64], moved: &[usize]| -> Vec<f64> {
+        let mut out: Vec<f64> = (0..nq).map(|i| q[i] + s * v[i] + 0.5 * s * s * a[i]).collect();
+        forward_kinematics(&old, &mut old_data, &out);
+        let poses: Vec<_> = old_frames.iter().map(|&f| frame_placement(&old, &old_data, f)).collect();
+        let c = center_of_mass(&old, &mut old_data);
+        for &k in &cols {
+            out[k] = start[k];
         }
-        crate::guess::store_point(problem, layout, &mut data, &mut x, p, [&qs[p], &vs[p], &accs[p]], &fext);
+        crate::guess::feet_ik(problem, &mut ik_data, &mut out, moved, &poses, Some([c.0[0], c.0[1]]));
+        out
+    };
+    for (p, pt) in layout.points.iter().enumerate() {
+        let (lo, hi) = (&x_l[layout.q(p)..layout.q(p) + nq], &x_u[layout.q(p)..layout.q(p) + nq]);
+        let q_old = x[layout.q(p)..layout.q(p) + nq].to_vec();
+        let v_old = x[layout.v(p)..layout.v(p) + nv].to_vec();
+        let a_old = x[layout.a(p)..layout.a(p) + nv].to_vec();
+        let path = [&q_old[..], &v_old, &a_old];
+        let mut start = q_old.clone();
+        for &k in cols.iter().filter(|&&k| lo[k] >= hi[k]) {
+            start[k] = lo[k];
+        }
+        let moved: Vec<usize> = cols.iter().copied().filter(|&k| lo[k] < hi[k]).collect();
+        let q = retarget(path, 0.0, &start, &moved);
+        let (plus, minus) = (retarget(path, delta, &q, &moved), retarget(path, -delta, &q, &moved));
+        let mut v: Vec<f64> = (0..nv).map(|i| (plus[i] - minus[i]) / (2.0 * delta)).collect();
+        let mut a: Vec<f64> = (0..nv).map(|i| (plus[i] - 2.0 * q[i] + minus[i]) / (delta * delta)).collect();
+        for &k in cols.iter().filter(|k| !moved.contains(k)) {
+            (v[k], a[k]) = (v_old[k], a_old[k]);
+        }
+        let wrench = |w: &[f64]| Force { lin: Vec3([w[0], w[1], w[2]]), ang: Vec3([w[3], w[4], w[5]]) };
+        let mut fext: Vec<ExternalWrench<f64>> = (0..pt.frames.len())
+            .map(|k| {
+                let w = &mut x[layout.wrench(p, k)..layout.wrench(p, k) + 6];
+                w.iter_mut().for_each(|c| *c *= ratio);
+                ExternalWrench { frame: pt.frames[k], wrench: wrench(w) }
+            })
+            .collect();
+        if !fext.is_empty() {
+            // The base's rows of `M a + C − Σ J_cᵀ f_c`, and `J_c,baseᵀ` (local-world-aligned
+            // wrenches) weighted by which components may move: the least change `Δf` with
+            // `Σ J_c,baseᵀ Δf_c` equal to those rows.
+            let base = DVector::from_column_slice(&rnea(model, &mut data, &q, &v, &a, &fext).as_slice()[..6]);
+            forward_kinematics(model, &mut data, &q);
+            let mut jb = DMatrix::zeros(6, 6 * fext.len());
+            let mut free = DVector::zeros(6 * fext.len());
+            for (k, w) in fext.iter().enumerate() {
+                let j = frame_jacobian(model, &mut data, w.frame, ReferenceFrame::LocalWorldAligned);
+                for r in 0..6 {
+                    for c in 0..6 {
+                        jb[(r, 6 * k + c)] = j[(c, r)];
+                    }
+                }
+                for c in 0..6 {
+                    let i = layout.wrench(p, k) + c;
+                    free[6 * k + c] = if x_l[i] < x_u[i] { 1.0 } else { 0.0 };
+                }
+            }
+            let jw = DMatrix::from_fn(6, jb.ncols(), |r, c| jb[(r, c)] * free[c]);
+            if let Some(y) = (&jw * jb.transpose()).cholesky().map(|c| c.solve(&base)) {
+                let df = jw.transpose() * y;
+                for (k, w) in fext.iter_mut().enumerate() {
+                    let xw = &mut x[layout.wrench(p, k)..layout.wrench(p, k) + 6];
+                    for c in 0..6 {
+                        xw[c] += df[6 * k + c];
+                    }
+                    w.wrench = wrench(xw);
+                }
+            }
+        }
+        crate::guess::store_point(problem, layout, &mut data, &mut x, p, [&q, &v, &a], &fext);
     }
     Ok(x)
 }

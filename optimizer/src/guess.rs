@@ -8,7 +8,10 @@
 use nalgebra::{DMatrix, DVector};
 
 use exo_model::spatial::{Force, Mat3, Transform, Vec3};
-use exo_model::{Data, ExternalWrench, ReferenceFrame, forward_kinematics, frame_jacobian, frame_placement, rnea};
+use exo_model::{
+    Data, ExternalWrench, ReferenceFrame, center_of_mass, com_jacobian, forward_kinematics, frame_jacobian,
+    frame_placement, rnea,
+};
 
 use crate::collocation::Layout;
 use crate::problem::{Edge, Problem};
@@ -91,21 +94,22 @@ fn foot_targets(problem: &Problem, layout: &Layout, p: usize) -> Vec<FootTarget>
     (0..problem.feet.len()).map(|f| foot_target(problem, pt.domain, f, tau)).collect()
 }
 
-/// Physical variable vector of the guess (bounds are applied by the caller).
 /// Moves the coordinates `cols` of `q` (damped least squares, at most 30
-/// steps) until every foot of the problem has its pose in `targets`.
+/// steps) until every foot of the problem has its pose in `targets` and,
+/// with `com`, the CoM its horizontal position.
 pub(crate) fn feet_ik(
     problem: &Problem,
     data: &mut Data<f64>,
     q: &mut [f64],
     cols: &[usize],
     targets: &[Transform<f64>],
+    com: Option<[f64; 2]>,
 ) {
     let model = &problem.model;
+    let nf = problem.feet.len();
     for _ in 0..30 {
         forward_kinematics(model, data, q);
-        let mut r = DVector::zeros(6 * problem.feet.len());
-        let mut jm = DMatrix::zeros(6 * problem.feet.len(), cols.len());
+        let mut r = DVector::zeros(6 * nf + if com.is_some() { 2 } else { 0 });
         for (f, foot) in problem.feet.iter().enumerate() {
             let x = frame_placement(model, data, foot.frame);
             for k in 0..3 {
@@ -116,27 +120,53 @@ pub(crate) fn feet_ik(
             r[6 * f + 3] = 0.5 * (e[2][1] - e[1][2]);
             r[6 * f + 4] = 0.5 * (e[0][2] - e[2][0]);
             r[6 * f + 5] = 0.5 * (e[1][0] - e[0][1]);
-            let j = frame_jacobian(model, data, foot.frame, ReferenceFrame::LocalWorldAligned);
-            for row in 0..6 {
-                for (c, &col) in cols.iter().enumerate() {
-                    jm[(6 * f + row, c)] = j[(row, col)];
+        }
+        let mut jm = feet_jacobian(problem, data, cols);
+        if let Some(c) = com {
+            let now = center_of_mass(model, data);
+            let jc = com_jacobian(model, data);
+            jm = jm.resize_vertically(6 * nf + 2, 0.0);
+            for k in 0..2 {
+                r[6 * nf + k] = now.0[k] - c[k];
+                for (i, &col) in cols.iter().enumerate() {
+                    jm[(6 * nf + k, i)] = jc[(k, col)];
                 }
             }
         }
         if r.amax() < 1e-10 {
             break;
         }
-        // Damped least squares.
-        let jt = jm.transpose();
-        let mut h = &jt * &jm;
-        for i in 0..cols.len() {
-            h[(i, i)] += 1e-8;
-        }
-        let Some(dq) = h.cholesky().map(|c| c.solve(&(&jt * &r))) else { break };
+        let Some(dq) = damped_least_squares(&jm, &r) else { break };
         for (c, &col) in cols.iter().enumerate() {
             q[col] -= dq[c];
         }
     }
+}
+
+/// The feet's stacked Jacobians (local-world-aligned, 6 rows per foot of
+/// the problem) restricted to the coordinates `cols`, from the placements
+/// in `data`.
+fn feet_jacobian(problem: &Problem, data: &mut Data<f64>, cols: &[usize]) -> DMatrix<f64> {
+    let mut jm = DMatrix::zeros(6 * problem.feet.len(), cols.len());
+    for (f, foot) in problem.feet.iter().enumerate() {
+        let j = frame_jacobian(&problem.model, data, foot.frame, ReferenceFrame::LocalWorldAligned);
+        for row in 0..6 {
+            for (c, &col) in cols.iter().enumerate() {
+                jm[(6 * f + row, c)] = j[(row, col)];
+            }
+        }
+    }
+    jm
+}
+
+/// `argmin ‖J x − r‖² + 1e-8 ‖x‖²`.
+fn damped_least_squares(jm: &DMatrix<f64>, r: &DVector<f64>) -> Option<DVector<f64>> {
+    let jt = jm.transpose();
+    let mut h = &jt * jm;
+    for i in 0..jm.ncols() {
+        h[(i, i)] += 1e-8;
+    }
+    h.cholesky().map(|c| c.solve(&(&jt * r)))
 }
 
 /// Time derivative of per-point values by finite differences over distinct
@@ -160,6 +190,7 @@ pub(crate) fn time_derivative(layout: &Layout, xs: &[Vec<f64>]) -> Vec<Vec<f64>>
         .collect()
 }
 
+/// Physical variable vector of the guess (bounds are applied by the caller).
 pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
     let model = &problem.model;
     let mut data = Data::new(model);
@@ -190,7 +221,7 @@ pub fn kinematic_guess(problem: &Problem, layout: &Layout) -> Vec<f64> {
                 Transform { rot: Mat3([[c, 0.0, -sn], [0.0, 1.0, 0.0], [sn, 0.0, c]]), trans: Vec3(t.origin) }
             })
             .collect();
-        feet_ik(problem, &mut data, &mut q, &cols, &poses);
+        feet_ik(problem, &mut data, &mut q, &cols, &poses, None);
         qs.push(q.clone());
     }
     let vs = time_derivative(layout, &qs);

@@ -219,3 +219,69 @@ fn the_committed_gait_carries_its_multipliers_and_a_warm_start_uses_them() {
     let without = iterations(&Artifact { duals: None, ..committed.clone() });
     assert!(with <= 8 && with < without, "{with} iterations with the multipliers, {without} without");
 }
+
+/// The retargeted warm start (`generate::warm_start_retargeted`) of the short patient from the
+/// default gait, against the artifact's own motion computed independently in the artifact's
+/// model: at every point whose coordinates are all free, the feet have the artifact's poses
+/// and spatial velocities and the CoM its horizontal position and velocity (Jacobians, not the
+/// construction's differences of poses); the floating base's rows of (2.10) balance (the
+/// wrenches were changed for it); the contact feet rest to the IK's precision. The rates are
+/// central differences over ±2 ms, exact to O(δ²): 1e-4 m/s and rad/s here, where differences
+/// between points were off by 0.13 m/s.
+#[test]
+fn a_retargeted_warm_start_keeps_the_feet_and_the_com_and_balances_the_base() {
+    use exo_model::{
+        BaseKind, Data, ReferenceFrame, center_of_mass, center_of_mass_velocity, forward_kinematics_velocity,
+        frame_placement, frame_velocity, parse_urdf,
+    };
+    use exo_opt::transcription::{Family, Transcription};
+    let (problem, _) = Problem::for_patient(
+        &root().join("problems/flatfoot.toml"),
+        &root().join("problems/atalante/patient_short.toml"),
+    )
+    .unwrap();
+    let default = Artifact::read(root().join("generated/flatfoot.bin")).unwrap();
+    let mut nlp = Transcription::new(&problem);
+    let x = exo_opt::generate::warm_start_retargeted(&nlp, &default).unwrap();
+    let old_x = exo_opt::generate::warm_start_from(&nlp.layout, &default).unwrap();
+    let mut old = parse_urdf(&default.model_urdf, "default", BaseKind::Floating).unwrap();
+    default.feet(&mut old).unwrap();
+    let (model, l) = (&problem.model, &nlp.layout);
+    let (mut d_old, mut d_new) = (Data::new(&old), Data::new(model));
+    let lwa = ReferenceFrame::LocalWorldAligned;
+    let (x_l, x_u) = nlp.variable_ranges();
+    let mut checked = 0;
+    for p in 0..l.points.len() {
+        if (0..l.nq).any(|i| x_l[l.q(p) + i] >= x_u[l.q(p) + i]) {
+            continue; // a held posture: the IK does not move those coordinates
+        }
+        let state = |x: &[f64]| (x[l.q(p)..l.q(p) + l.nq].to_vec(), x[l.v(p)..l.v(p) + l.nv].to_vec());
+        let ((qo, vo), (qn, vn)) = (state(&old_x), state(&x));
+        forward_kinematics_velocity(&old, &mut d_old, &qo, &vo);
+        forward_kinematics_velocity(model, &mut d_new, &qn, &vn);
+        for foot in &problem.feet {
+            let name = &model.frames[foot.frame].name;
+            let fo = old.frame_id(name).unwrap();
+            let (a, b) = (frame_placement(&old, &d_old, fo), frame_placement(model, &d_new, foot.frame));
+            let (va, vb) = (frame_velocity(&old, &d_old, fo, lwa), frame_velocity(model, &d_new, foot.frame, lwa));
+            for k in 0..3 {
+                assert!((a.trans.0[k] - b.trans.0[k]).abs() < 1e-8, "point {p}: {name} position");
+                assert!((va.lin.0[k] - vb.lin.0[k]).abs() < 1e-4, "point {p}: {name} velocity {va:?} {vb:?}");
+                assert!((va.ang.0[k] - vb.ang.0[k]).abs() < 1e-4, "point {p}: {name} angular velocity");
+            }
+        }
+        let (co, cn) = (center_of_mass(&old, &mut d_old), center_of_mass(model, &mut d_new));
+        let (vco, vcn) = (center_of_mass_velocity(&old, &mut d_old), center_of_mass_velocity(model, &mut d_new));
+        for k in 0..2 {
+            assert!((co.0[k] - cn.0[k]).abs() < 1e-8, "point {p}: CoM {co:?} {cn:?}");
+            assert!((vco.0[k] - vcn.0[k]).abs() < 1e-4, "point {p}: CoM velocity {vco:?} {vcn:?}");
+        }
+        checked += 1;
+    }
+    assert!(checked > 70, "{checked} points checked");
+    let violations = nlp.violations(&x);
+    let violation = |f: Family| violations.iter().find(|v| v.0 == f).map_or(0.0, |v| v.1);
+    for (family, bound) in [(Family::Dynamics, 1e-8), (Family::ContactPose, 1e-8), (Family::ContactVelocity, 1e-3)] {
+        assert!(violation(family) < bound, "{}: {}", family.name(), violation(family));
+    }
+}

@@ -799,6 +799,12 @@ impl<'p> Transcription<'p> {
         out
     }
 
+    /// The variable bounds `(x_l, x_u)`, physical units: joint and torso ranges shrunk by the
+    /// margins, rate and effort limits, the posture held (`x_l = x_u`), the wrench bounds.
+    pub fn variable_ranges(&self) -> (&[f64], &[f64]) {
+        (&self.x_l, &self.x_u)
+    }
+
     /// Largest violation of the variable bounds at x (limits, posture).
     pub fn bound_violation(&self, x: &[f64]) -> f64 {
         x.iter()
