@@ -145,6 +145,14 @@ pub fn solve<'p>(
                 options.push((format!("warm_start_{o}"), value));
             }
         }
+        if matches!(kind, Some(WarmStart::OtherPatient)) {
+            // Leave each barrier subproblem once its error is below 100 μ (Ipopt's κ_ε, default 10):
+            // from a retargeted start the first subproblem (μ₀) is only a recentring, and the
+            // final test is still the problem's `tol`. Measured (docs/gait-generation.md,
+            // "Another patient"): the short and tall patients 23 → 20 and 18 → 16 iterations, two
+            // patients between them 16 either way, the same optima.
+            options.push(("barrier_tol_factor".to_owned(), OptionValue::Num(100.0)));
+        }
         for (name, value) in options {
             settings.options.entry(name).or_insert(value);
         }
