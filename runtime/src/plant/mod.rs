@@ -91,6 +91,15 @@ pub struct GroundContact {
     pub force: [f64; 3],
 }
 
+/// A robot–ground contact without names (ids of the model), as the per-tick paths read it.
+struct ContactForce {
+    geom: i32,
+    body: i32,
+    foot: Option<usize>,
+    position: [f64; 3],
+    force: [f64; 3],
+}
+
 /// A foot's runtime data.
 #[derive(Clone, Debug)]
 struct FootRt {
@@ -530,7 +539,12 @@ impl Plant {
         }
         let (m, d) = (self.m.as_ptr(), self.d.as_ptr());
         // SAFETY: valid model.
-        let euler = unsafe { (*m).opt.integrator } == mj::mjtIntegrator__mjINT_EULER as c_int;
+        // The hand-written mj_step below is MuJoCo's for Euler without the forward-inverse
+        // comparison (an option this plant never enables; MuJoCo's own mj_step otherwise).
+        let euler = unsafe {
+            (*m).opt.integrator == mj::mjtIntegrator__mjINT_EULER as c_int
+                && (*m).opt.enableflags & mj::mjtEnableBit__mjENBL_FWDINV as c_int == 0
+        };
         for sub in 0..self.settings.substeps {
             // SAFETY: valid model/data; ctrl has nu entries, xfrc_applied 6·nbody.
             unsafe {
@@ -551,17 +565,25 @@ impl Plant {
                         }
                     }
                 }
-                if sub == 0 && euler && self.forward_current {
-                    // mj_step without its position and velocity stages: the last tick's closing
-                    // mj_forward evaluated them (kinematics, contacts, constraint Jacobians,
-                    // velocity terms, their sensors) at this very qpos and qvel; since then only
-                    // the inputs of the acceleration stage (ctrl, qfrc_applied, xfrc_applied)
-                    // changed. The one difference is rounding: mj_kinematics normalizes the
-                    // free joint's quaternion in qpos, and normalizing it a second time can move
-                    // its last bit (docs/plant.md, "Ticks").
+                if euler {
+                    // mj_step (MuJoCo 2.2.2: check, mj_forward, check, mj_Euler) without the
+                    // sensors: the tick's closing mj_forward computes them at the new state, and
+                    // nothing in the dynamics reads them, so the state is the same to the bit.
+                    // The first substep also skips the position and velocity stages: the last
+                    // tick's closing mj_forward evaluated them (kinematics, contacts, constraint
+                    // Jacobians, velocity terms) at this very qpos and qvel; since then only the
+                    // inputs of the acceleration stage (ctrl, qfrc_applied, xfrc_applied)
+                    // changed. The one difference there is rounding: mj_kinematics normalizes
+                    // the free joint's quaternion in qpos, and normalizing it a second time can
+                    // move its last bit (docs/plant.md, "Ticks").
+                    let skip = if sub == 0 && self.forward_current {
+                        mj::mjtStage__mjSTAGE_VEL
+                    } else {
+                        mj::mjtStage__mjSTAGE_NONE
+                    };
                     mj::mj_checkPos(m, d);
                     mj::mj_checkVel(m, d);
-                    mj::mj_forwardSkip(m, d, mj::mjtStage__mjSTAGE_VEL as c_int, 0);
+                    mj::mj_forwardSkip(m, d, skip as c_int, 1);
                     mj::mj_checkAcc(m, d);
                     mj::mj_Euler(m, d);
                 } else {
@@ -737,8 +759,23 @@ impl Plant {
 
     /// Ground truth: every contact between the robot and the ground at the current state.
     pub fn ground_contacts(&self) -> Vec<GroundContact> {
-        let (m, d) = self.raw();
         let mut out = Vec::new();
+        self.visit_ground_contacts(|c| {
+            out.push(GroundContact {
+                geom: self.geom_name(c.geom),
+                body: self.body_name(c.body),
+                foot: c.foot,
+                position: c.position,
+                force: c.force,
+            })
+        });
+        out
+    }
+
+    /// Calls `visit` on every robot–ground contact of the last `mj_forward`, in MuJoCo's order,
+    /// without allocating (the per-tick ground truth: falls, CoP, force sensors).
+    fn visit_ground_contacts(&self, mut visit: impl FnMut(&ContactForce)) {
+        let (m, d) = self.raw();
         for i in 0..d.ncon {
             // SAFETY: i < ncon; contact and efc arrays are those of the last mj_forward.
             let c = unsafe { &*d.contact.add(i as usize) };
@@ -757,44 +794,45 @@ impl Plant {
             let world = [0, 1, 2].map(|k| sign * (r[k] * f[0] + r[3 + k] * f[1] + r[6 + k] * f[2]));
             // SAFETY: robot_geom < ngeom.
             let body = unsafe { *m.geom_bodyid.add(robot_geom as usize) };
-            out.push(GroundContact {
-                geom: self.geom_name(robot_geom),
-                body: self.body_name(body),
+            visit(&ContactForce {
+                geom: robot_geom,
+                body,
                 foot: self.geom_foot[robot_geom as usize],
                 position: c.pos,
                 force: world,
             });
         }
-        out
     }
 
     /// Ground truth: whether a geom other than a sole touches the ground (a fall).
     pub fn non_foot_ground_contact(&self) -> bool {
-        self.ground_contacts().iter().any(|c| c.foot.is_none())
+        let mut any = false;
+        self.visit_ground_contacts(|c| any |= c.foot.is_none());
+        any
     }
 
     /// Ground truth: the CoP (2.9) of all the ground contacts, world x-y;
     /// `None` below `min_normal_force` [N] of total normal force.
     pub fn ground_truth_cop(&self, min_normal_force: f64) -> Option<[f64; 2]> {
         let (mut fz, mut mx, mut my) = (0.0, 0.0, 0.0);
-        for c in self.ground_contacts() {
+        self.visit_ground_contacts(|c| {
             fz += c.force[2];
             mx += c.position[0] * c.force[2];
             my += c.position[1] * c.force[2];
-        }
+        });
         (fz > min_normal_force).then(|| [mx / fz, my / fz])
     }
 
     /// Ground truth: total force of the ground on each foot (world, N).
     pub fn foot_contact_forces(&self) -> Vec<[f64; 3]> {
         let mut out = vec![[0.0; 3]; self.feet.len()];
-        for c in self.ground_contacts() {
+        self.visit_ground_contacts(|c| {
             if let Some(k) = c.foot {
                 for (o, f) in out[k].iter_mut().zip(c.force) {
                     *o += f;
                 }
             }
-        }
+        });
         out
     }
 
@@ -807,33 +845,39 @@ impl Plant {
     fn foot_sensor_forces(&self) -> Vec<[f64; 4]> {
         let (_, d) = self.raw();
         let mut out = vec![[0.0; 4]; self.feet.len()];
-        let contacts = self.ground_contacts();
-        for (k, foot) in self.feet.iter().enumerate() {
-            // SAFETY: xpos/xmat have 3/9 entries per body.
-            let (p, r) = unsafe {
-                let b = foot.body as usize;
-                let p = Vec3([*d.xpos.add(3 * b), *d.xpos.add(3 * b + 1), *d.xpos.add(3 * b + 2)]);
-                let mut r = Mat3([[0.0; 3]; 3]);
-                for i in 0..3 {
-                    for j in 0..3 {
-                        r.0[i][j] = *d.xmat.add(9 * b + 3 * i + j);
+        let soles: Vec<Transform<f64>> = self
+            .feet
+            .iter()
+            .map(|foot| {
+                // SAFETY: xpos/xmat have 3/9 entries per body.
+                let (p, r) = unsafe {
+                    let b = foot.body as usize;
+                    let p = Vec3([*d.xpos.add(3 * b), *d.xpos.add(3 * b + 1), *d.xpos.add(3 * b + 2)]);
+                    let mut r = Mat3([[0.0; 3]; 3]);
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            r.0[i][j] = *d.xmat.add(9 * b + 3 * i + j);
+                        }
                     }
-                }
-                (p, r)
-            };
-            let sole = Transform { rot: r, trans: p }.compose(&foot.sole_in_body);
-            let inv = sole.inverse();
-            for c in contacts.iter().filter(|c| c.foot == Some(k)) {
-                let local = inv.act_point(&Vec3(c.position)).0;
-                let fz = sole.rot.tr_mul_vec(&Vec3(c.force)).0[2];
-                let u = (local[0] - foot.x_back) / (foot.x_front - foot.x_back); // 1 at the front
-                let w = (local[1] - foot.y_right) / (foot.y_left - foot.y_right); // 1 at the left
-                out[k][0] += fz * u * w;
-                out[k][1] += fz * u * (1.0 - w);
-                out[k][2] += fz * (1.0 - u) * w;
-                out[k][3] += fz * (1.0 - u) * (1.0 - w);
-            }
-        }
+                    (p, r)
+                };
+                Transform { rot: r, trans: p }.compose(&foot.sole_in_body)
+            })
+            .collect();
+        let inverses: Vec<Transform<f64>> = soles.iter().map(|s| s.inverse()).collect();
+        // Each foot's sums run over its contacts in MuJoCo's order, as before.
+        self.visit_ground_contacts(|c| {
+            let Some(k) = c.foot else { return };
+            let (foot, sole) = (&self.feet[k], &soles[k]);
+            let local = inverses[k].act_point(&Vec3(c.position)).0;
+            let fz = sole.rot.tr_mul_vec(&Vec3(c.force)).0[2];
+            let u = (local[0] - foot.x_back) / (foot.x_front - foot.x_back); // 1 at the front
+            let w = (local[1] - foot.y_right) / (foot.y_left - foot.y_right); // 1 at the left
+            out[k][0] += fz * u * w;
+            out[k][1] += fz * u * (1.0 - w);
+            out[k][2] += fz * (1.0 - u) * w;
+            out[k][3] += fz * (1.0 - u) * (1.0 - w);
+        });
         out
     }
 
