@@ -124,6 +124,31 @@ fn benches(c: &mut Criterion) {
             black_box(s)
         })
     });
+    // The same columns, the optimizer's way: one pass with no seed, then per coordinate only the
+    // joints it moves (`compute_base`, `compute_along`; the same bits).
+    let alongs: Vec<exo_model::projected_rnea_derivatives::Along> = curving
+        .iter()
+        .map(|&c| {
+            let j = model.joints.iter().position(|j| j.idx == c).expect("a joint per coordinate");
+            exo_model::projected_rnea_derivatives::Along::new(&model, j)
+        })
+        .collect();
+    let mut projected2 = ProjectedRneaDerivatives::<num_dual::Dual64>::new(&model);
+    g.bench_function("rnea second derivatives (projected, base pass + along each coordinate, 15)", |b| {
+        let (mut qd, vd, ad) = (lift1(&q), lift1(&v), lift1(&a));
+        let lambda = lift1(&tau);
+        b.iter(|| {
+            let mut s = 0.0;
+            projected2.compute_base(&model, &qd, &vd, &ad, &fext1, &lambda);
+            for (&c, along) in curving.iter().zip(&alongs) {
+                qd[c].eps = 1.0;
+                projected2.compute_along(&model, &qd, along);
+                qd[c].eps = 0.0;
+                s += projected2.dq[8].eps;
+            }
+            black_box(s)
+        })
+    });
     // Second derivatives of a sole's placement and velocity (all weights on) and of the CoM, in
     // closed form, against the hyper-dual passes they replace (one per coupled (q, v) pair).
     let n2 = 2 * model.nv();

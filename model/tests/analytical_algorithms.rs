@@ -319,3 +319,49 @@ fn projected_derivatives_equal_the_analytical_matrices() {
     let worst = projected_against_matrices(&reference_model(), 52, &["left_sole", "right_sole"]);
     assert!(worst < 1e-9, "reference model: {worst:e}");
 }
+
+/// A `Dual64` pass along one coordinate redone only on the joints that coordinate moves
+/// (`compute_base` with no seed, then `compute_along`), against the whole pass
+/// (`compute`): every output, value and dual part, the same to the bit, for every coordinate,
+/// in any order of the passes (each along-pass starts again from the base).
+fn along_equals_the_whole_pass(model: &Model, seed: u64, frames: &[&str]) {
+    use exo_model::projected_rnea_derivatives::Along;
+    use num_dual::Dual64;
+    let mut rng = Rng::new(seed);
+    let n = model.nv();
+    let mut whole = ProjectedRneaDerivatives::<Dual64>::new(model);
+    let mut part = ProjectedRneaDerivatives::<Dual64>::new(model);
+    let joint_of: Vec<usize> =
+        (0..n).map(|k| model.joints.iter().position(|j| j.idx == k).expect("a joint per coordinate")).collect();
+    let alongs: Vec<Along> = joint_of.iter().map(|&j| Along::new(model, j)).collect();
+    for _ in 0..3 {
+        let c = random_case(model, &mut rng, frames);
+        let lift = |x: &[f64]| x.iter().map(|&x| Dual64::from(x)).collect::<Vec<_>>();
+        let fext: Vec<ExternalWrench<Dual64>> = lift_wrenches(&c.fext);
+        let (v, a, l) = (lift(&c.v), lift(&c.a), lift(&rng.vec(n, 1.0)));
+        part.compute_base(model, &lift(&c.q), &v, &a, &fext, &l);
+        // Coordinates in a scrambled order, so that each along-pass follows another's.
+        for i in (0..n).map(|k| (7 * k + 3) % n) {
+            let mut q = lift(&c.q);
+            q[i].eps = 1.0;
+            whole.compute(model, &q, &v, &a, &fext, &l);
+            part.compute_along(model, &q, &alongs[i]);
+            for k in 0..n {
+                for (name, x, y) in
+                    [("dq", whole.dq[k], part.dq[k]), ("dv", whole.dv[k], part.dv[k]), ("da", whole.da[k], part.da[k])]
+                {
+                    assert!(
+                        x.re.to_bits() == y.re.to_bits() && (x.eps == y.eps),
+                        "{name}[{k}] along q_{i}: whole pass {x:?}, along {y:?}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn a_pass_along_one_coordinate_equals_the_whole_pass_to_the_bit() {
+    along_equals_the_whole_pass(&biped(), 61, &["left_sole", "right_sole"]);
+    along_equals_the_whole_pass(&reference_model(), 62, &["left_sole", "right_sole"]);
+}

@@ -80,6 +80,9 @@ pub(super) struct HessianStructure {
     /// The coordinates along which something curves, with the
     /// acceleration coordinates each is coupled to.
     curving: Vec<(usize, Vec<usize>)>,
+    /// For each curving coordinate, the part of a projected-derivatives pass its seed changes
+    /// (its joint's subtree and ancestors).
+    alongs: Vec<exo_model::projected_rnea_derivatives::Along>,
     /// Model with gravity off, for `M(q) λ` by RNEA.
     no_gravity: Model,
     /// Which coordinates move each frame: `moves[frame][dof]`.
@@ -154,11 +157,16 @@ impl HessianStructure {
             .collect();
         let mut no_gravity = model.clone();
         no_gravity.gravity = Vec3::zeros();
+        let alongs = curving
+            .iter()
+            .map(|(i, _)| exo_model::projected_rnea_derivatives::Along::new(model, joint_of[*i]))
+            .collect();
         let mut s = HessianStructure {
             qv_pairs,
             pair_joints,
             v_diagonal,
             curving,
+            alongs,
             no_gravity,
             moves,
             pattern: Vec::new(),
@@ -393,10 +401,13 @@ impl Inputs<'_> {
         for (k, &lam) in lambda_dyn.iter().enumerate() {
             ws.lambda_dyn_d[k] = Dual64::from(lam);
         }
-        for (b, _) in &s.curving {
+        // One pass with no seed, then per curving coordinate only what its seed moves (the same
+        // bits as a whole pass; `exo_model::projected_rnea_derivatives`).
+        ws.projected.compute_base(model, &ws.qd, &ws.vd, &ws.ad, &ws.fext_d, &ws.lambda_dyn_d);
+        for ((b, _), along) in s.curving.iter().zip(&s.alongs) {
             let b = *b;
             ws.qd[b].eps = 1.0;
-            ws.projected.compute(model, &ws.qd, &ws.vd, &ws.ad, &ws.fext_d, &ws.lambda_dyn_d);
+            ws.projected.compute_along(model, &ws.qd, along);
             ws.qd[b].eps = 0.0;
             let pr = &ws.projected;
             let row = &mut ws.dyn_second[b * (nq + nv)..(b + 1) * (nq + nv)];
