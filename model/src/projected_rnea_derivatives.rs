@@ -51,8 +51,8 @@ pub struct ProjectedRneaDerivatives<S: Scalar = f64> {
     pub dq: Vec<S>,
     pub dv: Vec<S>,
     pub da: Vec<S>,
-    /// Each joint's own `F_i`, `I_i V^λ_i` and Θ term before the subtree sums (kept by
-    /// [`Self::compute_base`] for [`Self::compute_along`]).
+    /// Each joint's own `F_i`, `I_i V^λ_i` and Θ term before the subtree sums (what
+    /// [`Self::compute_along`] rebuilds an ancestor's sums from).
     own: Vec<[Force<S>; 3]>,
     /// The base pass, kept by [`Self::compute_base`].
     base: Option<Box<Base<S>>>,
@@ -135,6 +135,7 @@ impl<S: Scalar> ProjectedRneaDerivatives<S> {
         forward_kinematics(model, &mut self.data, q);
         for i in 0..model.joints.len() {
             self.forward_step(model, i, v, a, lambda);
+            self.own[i] = [self.force[i], self.pi[i], self.theta[i]];
         }
         for (i, joint) in model.joints.iter().enumerate().rev() {
             if let Some(p) = joint.parent {
@@ -155,25 +156,7 @@ impl<S: Scalar> ProjectedRneaDerivatives<S> {
     /// [`Self::compute`], keeping its values for [`Self::compute_along`] (typically with no seed,
     /// before one pass per coordinate).
     pub fn compute_base(&mut self, model: &Model, q: &[S], v: &[S], a: &[S], fext: &[ExternalWrench<S>], lambda: &[S]) {
-        forward_kinematics(model, &mut self.data, q);
-        for i in 0..model.joints.len() {
-            self.forward_step(model, i, v, a, lambda);
-            self.own[i] = [self.force[i], self.pi[i], self.theta[i]];
-        }
-        for (i, joint) in model.joints.iter().enumerate().rev() {
-            if let Some(p) = joint.parent {
-                let (f, pi, th) = (self.force[i], self.pi[i], self.theta[i]);
-                self.force[p] += f;
-                self.pi[p] += pi;
-                self.theta[p] += th;
-            }
-        }
-        for j in 0..model.joints.len() {
-            self.derivatives_at(model, j, lambda);
-        }
-        for w in fext {
-            self.subtract_wrench(model, w, |_| true);
-        }
+        self.compute(model, q, v, a, fext, lambda);
         let mut base = self.base.take().unwrap_or_else(|| {
             Box::new(Base {
                 values: self.clone_shallow(),
