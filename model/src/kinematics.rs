@@ -88,14 +88,29 @@ pub(crate) fn world_subspace<S: Scalar>(joint: &Joint, o_x_i: &Transform<S>) -> 
 
 /// Placements of every body: fills `li_x_i` and `o_x_i`.
 pub fn forward_kinematics<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S]) {
-    for (i, joint) in model.joints.iter().enumerate() {
-        let x = joint_placement(joint, q[joint.idx]);
-        data.li_x_i[i] = x;
-        data.o_x_i[i] = match joint.parent {
-            Some(p) => data.o_x_i[p].compose(&x),
-            None => x,
-        };
+    for i in 0..model.joints.len() {
+        placement_step(model, data, q, i);
     }
+}
+
+/// [`forward_kinematics`] of the listed joints only (in topological order), the others left as
+/// they are in `data`: after a change of `q` at some joints, the list must hold every joint below
+/// them (their subtrees), and `data` the others' placements.
+pub fn forward_kinematics_of<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], joints: &[JointId]) {
+    for &i in joints {
+        placement_step(model, data, q, i);
+    }
+}
+
+#[inline(always)]
+fn placement_step<S: Scalar>(model: &Model, data: &mut Data<S>, q: &[S], i: JointId) {
+    let joint = &model.joints[i];
+    let x = joint_placement(joint, q[joint.idx]);
+    data.li_x_i[i] = x;
+    data.o_x_i[i] = match joint.parent {
+        Some(p) => data.o_x_i[p].compose(&x),
+        None => x,
+    };
 }
 
 /// Placements and body velocities (body coordinates).

@@ -57,8 +57,8 @@ pub use forward_dynamics::{DynamicsError, forward_dynamics};
 pub use jacobian::{frame_jacobian, frame_jacobian_drift};
 pub use kinematics::{
     ReferenceFrame, forward_kinematics, forward_kinematics_acceleration, forward_kinematics_acceleration_of,
-    forward_kinematics_velocity, forward_kinematics_velocity_of, frame_classical_acceleration, frame_placement,
-    frame_velocity,
+    forward_kinematics_of, forward_kinematics_velocity, forward_kinematics_velocity_of, frame_classical_acceleration,
+    frame_placement, frame_velocity,
 };
 pub use kinematics_hessian::{FrameWeights, KinematicsHessian};
 pub use model::{Axis, BaseKind, Frame, FrameId, Joint, JointId, JointKind, JointLimits, Model};

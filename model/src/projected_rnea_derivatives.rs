@@ -30,7 +30,7 @@
 //! for a seed on one joint, in the same order of operations, so that its outputs are those of
 //! [`ProjectedRneaDerivatives::compute`] to the bit.
 
-use crate::kinematics::{forward_kinematics, frame_placement, world_subspace};
+use crate::kinematics::{forward_kinematics, forward_kinematics_of, frame_placement, world_subspace};
 use crate::model::{JointId, Model};
 use crate::rnea::ExternalWrench;
 use crate::scalar::Scalar;
@@ -157,14 +157,9 @@ impl<S: Scalar> ProjectedRneaDerivatives<S> {
     /// before one pass per coordinate).
     pub fn compute_base(&mut self, model: &Model, q: &[S], v: &[S], a: &[S], fext: &[ExternalWrench<S>], lambda: &[S]) {
         self.compute(model, q, v, a, fext, lambda);
+        // `self.base` is taken: cloning `self` copies its values only.
         let mut base = self.base.take().unwrap_or_else(|| {
-            Box::new(Base {
-                values: self.clone_shallow(),
-                v: Vec::new(),
-                a: Vec::new(),
-                lambda: Vec::new(),
-                fext: Vec::new(),
-            })
+            Box::new(Base { values: self.clone(), v: Vec::new(), a: Vec::new(), lambda: Vec::new(), fext: Vec::new() })
         });
         base.values.copy_values_from(self);
         for (keep, x) in [(&mut base.v, v), (&mut base.a, a), (&mut base.lambda, lambda)] {
@@ -185,14 +180,8 @@ impl<S: Scalar> ProjectedRneaDerivatives<S> {
         let base = self.base.take().expect("compute_along needs a compute_base first");
         let (v, a, lambda) = (&base.v[..], &base.a[..], &base.lambda[..]);
         self.copy_values_from(&base.values);
+        forward_kinematics_of(model, &mut self.data, q, &along.subtree);
         for &i in &along.subtree {
-            let joint = &model.joints[i];
-            let x = crate::kinematics::joint_placement(joint, q[joint.idx]);
-            self.data.li_x_i[i] = x;
-            self.data.o_x_i[i] = match joint.parent {
-                Some(p) => self.data.o_x_i[p].compose(&x),
-                None => x,
-            };
             self.forward_step(model, i, v, a, lambda);
         }
         // The subtree's sums, in the full pass's order; the joint's own goes to its parent below.
@@ -288,25 +277,6 @@ impl<S: Scalar> ProjectedRneaDerivatives<S> {
             let moved = (s.lin + s.ang.cross(&p)).cross(&f);
             let k = model.joints[j].idx;
             self.dq[k] -= s.cross_motion(&(lb - lp)).dot(&world) + lb.ang.dot(&moved);
-        }
-    }
-
-    /// A copy of the values, without the base.
-    fn clone_shallow(&self) -> ProjectedRneaDerivatives<S> {
-        ProjectedRneaDerivatives {
-            data: self.data.clone(),
-            s: self.s.clone(),
-            v: self.v.clone(),
-            v_lambda: self.v_lambda.clone(),
-            acc: self.acc.clone(),
-            force: self.force.clone(),
-            pi: self.pi.clone(),
-            theta: self.theta.clone(),
-            dq: self.dq.clone(),
-            dv: self.dv.clone(),
-            da: self.da.clone(),
-            own: self.own.clone(),
-            base: None,
         }
     }
 
